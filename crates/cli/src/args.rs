@@ -3,7 +3,7 @@
 
 use crate::Failure;
 use katoptra_scene::LoadedScene;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Collects problems with flags.
 #[derive(Debug, Default)]
@@ -51,6 +51,36 @@ impl Problems {
         }
     }
 
+    /// A plot's file name: it must end in .svg or .png.
+    pub fn plot_path(&mut self, flag: &str, path: &Path) {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
+        if ext != "svg" && ext != "png" {
+            self.push(
+                flag,
+                format!(
+                    "the file name must end in .svg or .png, got {:?}",
+                    path.display().to_string()
+                ),
+            );
+        }
+    }
+
+    /// An image side in pixels: a positive integer of at most `max`.
+    pub fn pixels(&mut self, flag: &str, value: &str, max: u64) -> Option<u32> {
+        match self.positive_integer(flag, value) {
+            Some(v) if v <= max => u32::try_from(v).ok(),
+            Some(v) => {
+                self.push(flag, format!("must be at most {max}, got {v}"));
+                None
+            }
+            None => None,
+        }
+    }
+
     pub fn integer(&mut self, flag: &str, value: &str) -> Option<u64> {
         match value.trim().parse::<u64>() {
             Ok(v) => Some(v),
@@ -81,5 +111,51 @@ pub fn load(scene: &Path, set: &[String], problems: Problems) -> Result<LoadedSc
             lines.extend(errors.0.iter().map(|e| e.to_string()));
             Err(Failure::Input(lines))
         }
+    }
+}
+
+/// Problems with the output directory, found without creating anything: the directory (or,
+/// when missing, its nearest existing ancestor) must be a writable directory.
+pub(crate) fn output_dir_problem(dir: &Path) -> Option<String> {
+    let shown = dir.display();
+    let mut probe = dir.to_path_buf();
+    loop {
+        match std::fs::metadata(&probe) {
+            Ok(m) if m.is_dir() => break,
+            Ok(_) => {
+                return Some(if probe == dir {
+                    format!("-o {shown}: exists and is not a directory")
+                } else {
+                    format!(
+                        "-o {shown}: cannot be created: {} is not a directory",
+                        probe.display()
+                    )
+                });
+            }
+            Err(_) => {
+                let parent = match probe.parent() {
+                    Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+                    _ => PathBuf::from("."),
+                };
+                if parent == probe {
+                    return Some(format!("-o {shown}: cannot be created"));
+                }
+                probe = parent;
+            }
+        }
+    }
+    // Writable? A temporary file, removed at once (under the write guard, so that an
+    // interrupt does not leave it behind).
+    let _guard = katoptra_output::atomic::write_guard();
+    match tempfile::Builder::new()
+        .prefix(".katoptra-probe-")
+        .tempfile_in(&probe)
+    {
+        Ok(_) => None,
+        Err(e) if probe == dir => Some(format!("-o {shown}: not writable: {e}")),
+        Err(e) => Some(format!(
+            "-o {shown}: cannot be created in {}: {e}",
+            probe.display()
+        )),
     }
 }

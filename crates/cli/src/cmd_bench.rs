@@ -246,7 +246,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             .1
             .install(|| wl::forward_bundle(args.bundle_rays.unwrap_or(wl::BUNDLE_RAYS), SEED))
     } else {
-        wl::RayBundle::default()
+        katoptra_trace::batch::RayBuffer::default()
     };
     let bundle_work = |what: &str| {
         json!({

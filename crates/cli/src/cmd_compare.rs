@@ -3,7 +3,7 @@
 
 use crate::Failure;
 use crate::args::Problems;
-use crate::cmd_render::output_dir_problem;
+use crate::args::output_dir_problem;
 use katoptra_analysis::compare::{
     CompareInputs, CompareSettings, Sections, baker_nayar_scene, default_cases, paraboloid_scene,
     run,

@@ -2,8 +2,8 @@
 
 use crate::Failure;
 use crate::args::Problems;
-use crate::cmd_sweep::check_writable;
-use katoptra_analysis::sweep::{OutputFormat, merge, parse_sweep_file};
+use crate::cmd_sweep::sweep_output;
+use katoptra_analysis::sweep::{merge, parse_sweep_file};
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
@@ -20,26 +20,7 @@ pub struct MergeArgs {
 
 pub fn run(args: MergeArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
-    let format = match &args.output {
-        None => {
-            p.push("--output", "required: -o FILE.csv or -o FILE.json");
-            None
-        }
-        Some(path) => {
-            let f = OutputFormat::from_path(path);
-            if f.is_none() {
-                p.push(
-                    "--output",
-                    format!(
-                        "the file name must end in .csv or .json, got {:?}",
-                        path.display().to_string()
-                    ),
-                );
-            }
-            check_writable("--output", path, &mut p);
-            f
-        }
-    };
+    let format = sweep_output(&mut p, args.output.as_deref());
     let mut files = Vec::new();
     for path in &args.files {
         let name = path.display().to_string();

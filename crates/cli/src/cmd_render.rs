@@ -1,13 +1,13 @@
 //! `katoptra render`: the omni image the rig records, per path class (docs/rendering.md).
 
 use crate::Failure;
-use crate::args::Problems;
+use crate::args::{Problems, output_dir_problem};
 use indicatif::{ProgressBar, ProgressStyle};
 use katoptra_estimate::film::render;
 use katoptra_output::image_out::{PngSettings, write_rendered};
 use katoptra_trace::render::{PixelWindow, RenderSettings, resampled_sensor};
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Debug, clap::Args)]
@@ -46,63 +46,8 @@ pub struct RenderArgs {
     pub crop: Option<String>,
 }
 
-/// Problems with the output directory, found without creating anything: the directory (or,
-/// when missing, its nearest existing ancestor) must be a writable directory.
-pub(crate) fn output_dir_problem(dir: &Path) -> Option<String> {
-    let shown = dir.display();
-    let mut probe = dir.to_path_buf();
-    loop {
-        match std::fs::metadata(&probe) {
-            Ok(m) if m.is_dir() => break,
-            Ok(_) => {
-                return Some(if probe == dir {
-                    format!("-o {shown}: exists and is not a directory")
-                } else {
-                    format!(
-                        "-o {shown}: cannot be created: {} is not a directory",
-                        probe.display()
-                    )
-                });
-            }
-            Err(_) => {
-                let parent = match probe.parent() {
-                    Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-                    _ => PathBuf::from("."),
-                };
-                if parent == probe {
-                    return Some(format!("-o {shown}: cannot be created"));
-                }
-                probe = parent;
-            }
-        }
-    }
-    // Writable? A temporary file, removed at once (under the write guard, so that an
-    // interrupt does not leave it behind).
-    let _guard = katoptra_output::atomic::write_guard();
-    match tempfile::Builder::new()
-        .prefix(".katoptra-probe-")
-        .tempfile_in(&probe)
-    {
-        Ok(_) => None,
-        Err(e) if probe == dir => Some(format!("-o {shown}: not writable: {e}")),
-        Err(e) => Some(format!(
-            "-o {shown}: cannot be created in {}: {e}",
-            probe.display()
-        )),
-    }
-}
-
-/// A resolution in pixels from a flag.
-fn pixels(p: &mut Problems, flag: &str, value: &str) -> Option<u32> {
-    match p.positive_integer(flag, value) {
-        Some(v) if v <= 65535 => Some(v as u32),
-        Some(v) => {
-            p.push(flag, format!("must be at most 65535, got {v}"));
-            None
-        }
-        None => None,
-    }
-}
+/// The largest side of a rendered image (what an EXR and a 16-bit PNG header hold comfortably).
+const MAX_RENDER_PX: u64 = 65535;
 
 pub fn run(args: RenderArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
@@ -118,11 +63,11 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
     let width = args
         .width
         .as_deref()
-        .and_then(|v| pixels(&mut p, "--width", v));
+        .and_then(|v| p.pixels("--width", v, MAX_RENDER_PX));
     let height = args
         .height
         .as_deref()
-        .and_then(|v| pixels(&mut p, "--height", v));
+        .and_then(|v| p.pixels("--height", v, MAX_RENDER_PX));
     let scale = args.scale.as_deref().and_then(|v| {
         let s = p.number("--scale", v)?;
         // `number` has already rejected NaN and infinities.

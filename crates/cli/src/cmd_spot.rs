@@ -107,20 +107,7 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
         .and_then(|r| p.positive_integer("--rays", r));
     let seed = args.seed.as_deref().and_then(|s| p.integer("--seed", s));
     if let Some(path) = &args.plot {
-        let ext = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .unwrap_or("")
-            .to_ascii_lowercase();
-        if ext != "svg" && ext != "png" {
-            p.push(
-                "--plot",
-                format!(
-                    "the file name must end in .svg or .png, got {:?}",
-                    path.display().to_string()
-                ),
-            );
-        }
+        p.plot_path("--plot", path);
     }
     let scene = load(&args.scene, &args.set, p)?;
     let point = point.ok_or_else(|| Failure::Internal(anyhow::anyhow!("no world point")))?;

@@ -73,6 +73,27 @@ pub struct SweepArgs {
 }
 
 /// Checks that `path` can be created: its directory exists and accepts a new file.
+/// The format of a sweep's or merge's `-o` file, checking that it is given, that its name
+/// says CSV or JSON and that it can be written.
+pub fn sweep_output(p: &mut Problems, output: Option<&Path>) -> Option<OutputFormat> {
+    let Some(path) = output else {
+        p.push("--output", "required: -o FILE.csv or -o FILE.json");
+        return None;
+    };
+    let f = OutputFormat::from_path(path);
+    if f.is_none() {
+        p.push(
+            "--output",
+            format!(
+                "the file name must end in .csv or .json, got {:?}",
+                path.display().to_string()
+            ),
+        );
+    }
+    check_writable("--output", path, p);
+    f
+}
+
 pub fn check_writable(flag: &str, path: &Path, p: &mut Problems) {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
@@ -244,26 +265,7 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
                 None
             }
         });
-    let format = match &args.output {
-        None => {
-            p.push("--output", "required: -o FILE.csv or -o FILE.json");
-            None
-        }
-        Some(path) => {
-            let f = OutputFormat::from_path(path);
-            if f.is_none() {
-                p.push(
-                    "--output",
-                    format!(
-                        "the file name must end in .csv or .json, got {:?}",
-                        path.display().to_string()
-                    ),
-                );
-            }
-            check_writable("--output", path, &mut p);
-            f
-        }
-    };
+    let format = sweep_output(&mut p, args.output.as_deref());
     let metrics: Vec<String> = args
         .metric
         .iter()

@@ -3,7 +3,7 @@
 //! (docs/unwarping.md).
 
 use crate::Failure;
-use crate::args::Problems;
+use crate::args::{Problems, output_dir_problem};
 use katoptra_analysis::unwarp::{
     FitOptions, ImageGeometry, OmniImage, PaperFocal, PaperModel, RgbImage, UnwarpModel, View,
     fit_model, unwarp,
@@ -223,16 +223,8 @@ fn output_problem(path: &Path) -> Option<String> {
     }
 }
 
-fn pixels(p: &mut Problems, flag: &str, value: &str) -> Option<u32> {
-    match p.positive_integer(flag, value) {
-        Some(v) if v <= 16384 => Some(v as u32),
-        Some(v) => {
-            p.push(flag, format!("must be at most 16384, got {v}"));
-            None
-        }
-        None => None,
-    }
-}
+/// The largest side of an unwarped view.
+const MAX_VIEW_PX: u64 = 16384;
 
 fn range(p: &mut Problems, flag: &str, value: &str) -> Option<[f64; 2]> {
     let v = p.numbers(flag, value, 2, "LO,HI (two numbers, degrees)")?;
@@ -313,11 +305,11 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
     let width = args
         .width
         .as_deref()
-        .and_then(|v| pixels(&mut p, "--width", v));
+        .and_then(|v| p.pixels("--width", v, MAX_VIEW_PX));
     let height = args
         .height
         .as_deref()
-        .and_then(|v| pixels(&mut p, "--height", v));
+        .and_then(|v| p.pixels("--height", v, MAX_VIEW_PX));
     let output = args.output.clone().unwrap_or_else(|| {
         let stem = args
             .image
@@ -600,11 +592,8 @@ pub fn run_study(args: UnwarpStudyArgs) -> Result<(), Failure> {
             p.push("SCENE", format!("{}: scene file not found", s.display()));
         }
     }
-    if args.output.exists() && !args.output.is_dir() {
-        p.push(
-            "-o",
-            format!("{}: exists and is not a directory", args.output.display()),
-        );
+    if let Some(problem) = output_dir_problem(&args.output) {
+        p.0.push(problem);
     }
     if !p.0.is_empty() {
         return Err(Failure::Input(p.0));

@@ -1,29 +1,8 @@
 //! The CLI as a user drives it: machine-readable names that later checks read, and bad input
 //! reported all at once with exit code 2 and no output written.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn katoptra(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_katoptra"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("run katoptra")
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    assert!(
-        out.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
-}
+mod common;
+use common::*;
 
 const FIG3: &str = "scenes/lin-bajcsy-2001-fig3.json";
 

@@ -1,24 +1,8 @@
 //! `katoptra compare` as a user drives it: the report's files are written; bad flags and
 //! scenes are reported all at once with exit code 2 and nothing written.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn katoptra(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_katoptra"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("run katoptra")
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
+mod common;
+use common::*;
 
 #[test]
 fn writes_the_report_figures_images_and_sweeps() {

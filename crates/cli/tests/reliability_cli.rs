@@ -4,34 +4,12 @@
 //! 2 and no output left behind; a signal during a render or a sweep leaves no half-written
 //! or temporary file; the same command and seed give the same bytes for 1 and 2 threads.
 
+mod common;
+use common::*;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::{Duration, Instant};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn katoptra(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_katoptra"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("run katoptra")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-fn ok(out: &Output) {
-    assert!(
-        out.status.success(),
-        "exit {:?}, stderr: {}",
-        out.status.code(),
-        stderr(out)
-    );
-}
 
 /// Exit code 2, stderr naming `name`, nothing on stdout.
 fn input_error(out: &Output, name: &str) {
@@ -303,61 +281,6 @@ fn a_full_disk_is_an_error_naming_the_file_and_leaves_nothing() {
     input_error(&out, plot.to_str().unwrap());
     assert_eq!(std::fs::read(&plot).unwrap(), b"old");
     assert_eq!(listing(dir.path()), vec!["footprint.png", "render"]);
-}
-
-/// Starts katoptra, waits `delay` after `started` says the work has begun, sends `signal`
-/// with `kill` and returns its output; kills it if the test fails on the way.
-#[cfg(unix)]
-fn interrupt(args: &[&str], started: impl Fn() -> bool, delay: Duration, signal: &str) -> Output {
-    struct Reap(Option<std::process::Child>);
-    impl Drop for Reap {
-        fn drop(&mut self) {
-            if let Some(c) = self.0.as_mut() {
-                let _ = c.kill();
-                let _ = c.wait();
-            }
-        }
-    }
-    let child = Command::new(env!("CARGO_BIN_EXE_katoptra"))
-        .args(args)
-        .current_dir(root())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("run katoptra");
-    let id = child.id().to_string();
-    let mut child = Reap(Some(child));
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while !started() {
-        assert!(Instant::now() < deadline, "the work did not start");
-        assert!(
-            child.0.as_mut().unwrap().try_wait().unwrap().is_none(),
-            "katoptra ended before the signal"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(delay);
-    assert!(
-        child.0.as_mut().unwrap().try_wait().unwrap().is_none(),
-        "katoptra ended before the signal: make the job longer"
-    );
-    let sent = Command::new("kill")
-        .args([signal, &id])
-        .status()
-        .expect("run kill");
-    assert!(sent.success());
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        if child.0.as_mut().unwrap().try_wait().unwrap().is_some() {
-            break;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "katoptra did not stop after {signal}"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.0.take().unwrap().wait_with_output().unwrap()
 }
 
 /// Ctrl-C during a sweep: exit code 130, no output file and no temporary file. (SIGINT

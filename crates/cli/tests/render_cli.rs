@@ -2,20 +2,8 @@
 //! flag reported at once with exit code 2 and nothing written, an unusable output directory
 //! named.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn katoptra(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_katoptra"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("run katoptra")
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+mod common;
+use common::*;
 
 const FIG3: &str = "scenes/lin-bajcsy-2001-fig3.json";
 
@@ -207,64 +195,20 @@ fn an_unusable_output_directory_is_named() {
 #[cfg(unix)]
 #[test]
 fn an_interrupted_render_leaves_no_image_behind() {
-    use std::process::Stdio;
-    use std::time::{Duration, Instant};
     let dir = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("out");
-    // The full sensor at 4096 spp: tens of minutes, so the signal arrives mid-render.
-    let child = Command::new(env!("CARGO_BIN_EXE_katoptra"))
-        .args([
-            "render",
-            FIG3,
-            "-o",
-            out_dir.to_str().unwrap(),
-            "--spp",
-            "4096",
-        ])
-        .current_dir(root())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("run katoptra");
-    let id = child.id();
-    // Kills the child if anything below panics, so no render is left running.
-    struct Reap(Option<std::process::Child>);
-    impl Drop for Reap {
-        fn drop(&mut self) {
-            if let Some(c) = self.0.as_mut() {
-                let _ = c.kill();
-                let _ = c.wait();
-            }
-        }
-    }
-    let mut child = Reap(Some(child));
-    // The directory is created after the scene is validated, just before rendering starts
-    // (the signal handler is installed before either).
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while !out_dir.exists() {
-        assert!(Instant::now() < deadline, "the render did not start");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(300));
-    let sent = Command::new("kill")
-        .args(["-INT", &id.to_string()])
-        .status()
-        .expect("run kill");
-    assert!(sent.success());
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let status = loop {
-        if let Some(status) = child.0.as_mut().unwrap().try_wait().unwrap() {
-            break status;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "katoptra did not stop after SIGINT"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let out = child.0.take().unwrap().wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(status.code(), Some(130), "stderr: {stderr}");
+    // The full sensor at 4096 spp: tens of minutes, so the signal arrives mid-render. The
+    // directory is created after the scene is validated, just before rendering starts (the
+    // signal handler is installed before either).
+    let o = out_dir.to_str().unwrap();
+    let out = interrupt(
+        &["render", FIG3, "-o", o, "--spp", "4096"],
+        || out_dir.exists(),
+        std::time::Duration::from_millis(300),
+        "-INT",
+    );
+    let stderr = stderr(&out);
+    assert_eq!(out.status.code(), Some(130), "stderr: {stderr}");
     assert!(stderr.contains("interrupted (SIGINT)"), "stderr: {stderr}");
     assert!(out.stdout.is_empty(), "a summary line after an interrupt");
     let left: Vec<_> = std::fs::read_dir(&out_dir)

@@ -1,26 +1,12 @@
 //! `katoptra unwarp` as a user drives it: a rendered PNG or EXR in, a PNG view out; bad input
 //! reported all at once with exit code 2 and nothing written.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+use common::*;
 
-fn katoptra(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_katoptra"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("run katoptra")
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use std::path::Path;
 
 const DOTS: &str = "scenes/lin-bajcsy-2001-fig3-dots.json";
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
 
 /// A small render of the dot grid (96 x 62 px, 2 spp) into `dir`.
 fn render_small(dir: &Path) {

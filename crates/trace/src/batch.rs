@@ -70,6 +70,28 @@ impl RayBuffer {
         )
     }
 
+    /// Appends all of `other`'s rays.
+    pub fn extend(&mut self, other: RayBuffer) {
+        self.ox.extend(other.ox);
+        self.oy.extend(other.oy);
+        self.oz.extend(other.oz);
+        self.dx.extend(other.dx);
+        self.dy.extend(other.dy);
+        self.dz.extend(other.dz);
+    }
+
+    /// Rays `range` as slices (panics when the range is out of bounds).
+    pub fn slices_in(&self, range: std::ops::Range<usize>) -> RaySlices<'_> {
+        RaySlices {
+            ox: &self.ox[range.clone()],
+            oy: &self.oy[range.clone()],
+            oz: &self.oz[range.clone()],
+            dx: &self.dx[range.clone()],
+            dy: &self.dy[range.clone()],
+            dz: &self.dz[range.clone()],
+        }
+    }
+
     pub fn slices(&self) -> RaySlices<'_> {
         RaySlices {
             ox: &self.ox,

@@ -18,12 +18,13 @@
 //!   from the pupil), so no work is skipped.
 
 use crate::CHUNK_RAYS;
+use crate::batch::RayBuffer;
 use crate::fate::{Fate, PathClass};
 use crate::path::forward_fate;
 use crate::rng::{Stream, chunk_rng};
 use katoptra_optics::math::reflect;
 use katoptra_optics::mirror::{Cone, MeshMirror, MeshNormals};
-use katoptra_optics::packet::{ChainOutput, ChainStatus, ConeChain, RaySlices};
+use katoptra_optics::packet::{ChainOutput, ChainStatus, ConeChain};
 use katoptra_optics::sampling::concentric_disk;
 use katoptra_optics::{
     ApertureStop, Camera, Mirror, MirrorGeometry, MirrorShape, Ray, Rig, Sensor, ThinLens, Vec2,
@@ -110,64 +111,6 @@ pub fn peer_mesh_rig(az: u32, h: u32) -> Rig {
     rig
 }
 
-/// Rays as a structure of arrays (system frame).
-#[derive(Clone, Debug, Default)]
-pub struct RayBundle {
-    pub ox: Vec<f64>,
-    pub oy: Vec<f64>,
-    pub oz: Vec<f64>,
-    pub dx: Vec<f64>,
-    pub dy: Vec<f64>,
-    pub dz: Vec<f64>,
-}
-
-impl RayBundle {
-    pub fn with_capacity(n: usize) -> Self {
-        Self {
-            ox: Vec::with_capacity(n),
-            oy: Vec::with_capacity(n),
-            oz: Vec::with_capacity(n),
-            dx: Vec::with_capacity(n),
-            dy: Vec::with_capacity(n),
-            dz: Vec::with_capacity(n),
-        }
-    }
-
-    pub fn len(&self) -> usize {
-        self.ox.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.ox.is_empty()
-    }
-
-    #[inline]
-    pub fn ray(&self, i: usize) -> Ray {
-        Ray::new(
-            Vec3::new(self.ox[i], self.oy[i], self.oz[i]),
-            Vec3::new(self.dx[i], self.dy[i], self.dz[i]),
-        )
-    }
-
-    pub fn push(&mut self, ray: &Ray) {
-        self.ox.push(ray.origin.x);
-        self.oy.push(ray.origin.y);
-        self.oz.push(ray.origin.z);
-        self.dx.push(ray.dir.x);
-        self.dy.push(ray.dir.y);
-        self.dz.push(ray.dir.z);
-    }
-
-    fn extend(&mut self, other: RayBundle) {
-        self.ox.extend(other.ox);
-        self.oy.extend(other.oy);
-        self.oz.extend(other.oz);
-        self.dx.extend(other.dx);
-        self.dy.extend(other.dy);
-        self.dz.extend(other.dz);
-    }
-}
-
 /// Camera ray `i` of the peers' thin-lens camera (`cone_mesh.thin_lens_camera_rays`): origin
 /// on the aperture disk at the cone tip, through a uniform point of the square image on the
 /// plane in focus. Our own random numbers (the distribution, not the sequence, is the
@@ -191,16 +134,16 @@ fn camera_ray(rng: &mut impl RngExt) -> Ray {
 
 /// The forward bundle (see the module docs): `n` rays, deterministic for `seed` whatever
 /// the thread count. Generated in parallel.
-pub fn forward_bundle(n: usize, seed: u64) -> RayBundle {
+pub fn forward_bundle(n: usize, seed: u64) -> RayBuffer {
     let cone = peer_cone();
     let n_chunks = (n as u64).div_ceil(CHUNK_RAYS);
-    let parts: Vec<RayBundle> = (0..n_chunks)
+    let parts: Vec<RayBuffer> = (0..n_chunks)
         .into_par_iter()
         .map(|chunk| {
             let mut rng = chunk_rng(seed, Stream::Bench, chunk);
             let start = chunk * CHUNK_RAYS;
             let end = (start + CHUNK_RAYS).min(n as u64);
-            let mut part = RayBundle::with_capacity((end - start) as usize);
+            let mut part = RayBuffer::with_capacity((end - start) as usize);
             while (part.len() as u64) < end - start {
                 let cam = camera_ray(&mut rng);
                 let Some(hit) = cone.intersect_local(&cam, f64::INFINITY) else {
@@ -212,7 +155,7 @@ pub fn forward_bundle(n: usize, seed: u64) -> RayBundle {
             part
         })
         .collect();
-    let mut all = RayBundle::with_capacity(n);
+    let mut all = RayBuffer::with_capacity(n);
     for p in parts {
         all.extend(p);
     }
@@ -261,7 +204,7 @@ impl ChainSummary {
 /// (`forward_fate`: any mirror, pose and occluders).
 pub fn trace_range_scalar(
     rig: &Rig,
-    bundle: &RayBundle,
+    bundle: &RayBuffer,
     range: std::ops::Range<usize>,
 ) -> ChainSummary {
     let mut s = ChainSummary::default();
@@ -279,18 +222,11 @@ pub fn trace_range_scalar(
 pub fn trace_range_packet(
     rig: &Rig,
     chain: &ConeChain,
-    bundle: &RayBundle,
+    bundle: &RayBuffer,
     range: std::ops::Range<usize>,
     out: &mut ChainOutput,
 ) -> ChainSummary {
-    let rays = RaySlices {
-        ox: &bundle.ox[range.clone()],
-        oy: &bundle.oy[range.clone()],
-        oz: &bundle.oz[range.clone()],
-        dx: &bundle.dx[range.clone()],
-        dy: &bundle.dy[range.clone()],
-        dz: &bundle.dz[range.clone()],
-    };
+    let rays = bundle.slices_in(range.clone());
     chain.forward(rays, out);
     let n = rays.len();
     let c = rig.camera.sensor.principal_point_px;
@@ -337,7 +273,7 @@ pub enum Kernel {
 /// Traces the whole bundle forward in chunks of [`CHUNK_RAYS`] on the current rayon pool,
 /// merging in chunk order (the sums do not depend on the thread count). Each worker keeps
 /// one output buffer for all its chunks.
-pub fn trace_bundle(rig: &Rig, bundle: &RayBundle, kernel: Kernel) -> ChainSummary {
+pub fn trace_bundle(rig: &Rig, bundle: &RayBuffer, kernel: Kernel) -> ChainSummary {
     let n = bundle.len();
     let chain = match kernel {
         Kernel::Packet => ConeChain::new(rig),

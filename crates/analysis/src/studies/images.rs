@@ -118,10 +118,56 @@ fn luminance_variance(v: [f32; 3]) -> f64 {
     v[1].max(0.0) as f64
 }
 
-/// Ring index of pixel `(x, y)` of `image` about the principal point `c` (rendered grid).
-fn ring_of(x: u32, y: u32, c: [f64; 2], ring_px: f64) -> usize {
-    let r = ((x as f64 - c[0]).powi(2) + (y as f64 - c[1]).powi(2)).sqrt();
-    (r / ring_px) as usize
+/// Per-ring sums of three quantities over pixels, rings of `ring_px` about the principal
+/// point `c` (rendered grid), filled in the order the pixels are added.
+struct Rings {
+    c: [f64; 2],
+    ring_px: f64,
+    /// Per ring: (pixel count, sums).
+    sums: Vec<(usize, [f64; 3])>,
+}
+
+impl Rings {
+    fn new(c: [f64; 2], ring_px: f64) -> Self {
+        Self {
+            c,
+            ring_px,
+            sums: Vec::new(),
+        }
+    }
+
+    fn add(&mut self, x: u32, y: u32, v: [f64; 3]) {
+        let r = ((x as f64 - self.c[0]).powi(2) + (y as f64 - self.c[1]).powi(2)).sqrt();
+        let k = (r / self.ring_px) as usize;
+        if self.sums.len() <= k {
+            self.sums.resize(k + 1, (0, [0.0; 3]));
+        }
+        let ring = &mut self.sums[k];
+        ring.0 += 1;
+        for (s, v) in ring.1.iter_mut().zip(v) {
+            *s += v;
+        }
+    }
+
+    /// `(ring index, count, sums)` of the rings with at least 16 pixels (fewer give no
+    /// usable statistic).
+    fn populated(&self) -> impl Iterator<Item = (usize, f64, [f64; 3])> + '_ {
+        self.sums
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.0 >= 16)
+            .map(|(k, r)| (k, r.0 as f64, r.1))
+    }
+}
+
+/// Every pixel `(x, y, index)` of the rendered grid that is mostly mirror in all `images`
+/// (which share a grid), in row order.
+fn mirror_pixels<'a>(images: &'a [&RenderedImage]) -> impl Iterator<Item = (u32, u32, usize)> + 'a {
+    let a = images[0];
+    (0..a.height())
+        .flat_map(move |y| (0..a.width()).map(move |x| (x, y)))
+        .map(move |(x, y)| (x, y, a.window.index(x + a.window.x0, y + a.window.y0)))
+        .filter(move |&(_, _, i)| images.iter().all(|im| im.mirror_fraction[i] >= 0.5))
 }
 
 const RING_PX: f64 = 4.0;
@@ -231,49 +277,31 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
 }
 
 fn statistics(image: &RenderedImage, c: [f64; 2]) -> Stats {
-    let w = image.width();
-    let h = image.height();
     let mut n = 0usize;
     let mut sum = 0.0;
     let mut direct = 0.0;
     let mut ghost = 0.0;
-    // Per ring: (count, sum Y, sum Y^2, sum var).
-    let mut rings: Vec<(usize, f64, f64, f64)> = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            let i = image.window.index(x + image.window.x0, y + image.window.y0);
-            if image.mirror_fraction[i] < 0.5 {
-                continue;
-            }
-            let yt = luminance(image.layer(Layer::Total)[i]);
-            n += 1;
-            sum += yt;
-            direct += luminance(image.layer(Layer::Direct)[i]);
-            ghost += luminance(image.layer(Layer::Ghost)[i]);
-            let k = ring_of(x, y, c, RING_PX);
-            if rings.len() <= k {
-                rings.resize(k + 1, (0, 0.0, 0.0, 0.0));
-            }
-            let r = &mut rings[k];
-            r.0 += 1;
-            r.1 += yt;
-            r.2 += yt * yt;
-            r.3 += luminance_variance(image.layer_variance(Layer::Total)[i]);
-        }
+    // Per ring: sum Y, sum Y^2, sum var.
+    let mut rings = Rings::new(c, RING_PX);
+    for (x, y, i) in mirror_pixels(&[image]) {
+        let yt = luminance(image.layer(Layer::Total)[i]);
+        n += 1;
+        sum += yt;
+        direct += luminance(image.layer(Layer::Direct)[i]);
+        ghost += luminance(image.layer(Layer::Ghost)[i]);
+        let var = luminance_variance(image.layer_variance(Layer::Total)[i]);
+        rings.add(x, y, [yt, yt * yt, var]);
     }
     let mut contrast = Vec::new();
     let mut noise = Vec::new();
-    for &(count, s, s2, var) in &rings {
-        if count < 16 {
-            continue;
-        }
-        let m = s / count as f64;
+    for (_, count, [s, s2, var]) in rings.populated() {
+        let m = s / count;
         if m <= 0.0 {
             continue;
         }
-        let var_y = (s2 / count as f64 - m * m).max(0.0);
+        let var_y = (s2 / count - m * m).max(0.0);
         contrast.push(var_y.sqrt() / m);
-        noise.push((var / count as f64).sqrt() / m);
+        noise.push((var / count).sqrt() / m);
     }
     Stats {
         mirror_pixels: n,
@@ -289,45 +317,30 @@ fn compare(
     b: &RenderedImage,
     c: [f64; 2],
 ) -> (usize, Option<f64>, Option<f64>, Vec<[f64; 4]>) {
-    // Per ring: (count, sum diff^2, sum var, sum mean).
-    let mut rings: Vec<(usize, f64, f64, f64)> = Vec::new();
+    // Per ring: sum diff^2, sum var, sum mean.
+    let mut rings = Rings::new(c, 4.0 * RING_PX);
     let (mut n, mut d2, mut var, mut mean) = (0usize, 0.0, 0.0, 0.0);
-    for y in 0..a.height() {
-        for x in 0..a.width() {
-            let i = a.window.index(x + a.window.x0, y + a.window.y0);
-            if a.mirror_fraction[i] < 0.5 || b.mirror_fraction[i] < 0.5 {
-                continue;
-            }
-            let ya = luminance(a.layer(Layer::Total)[i]);
-            let yb = luminance(b.layer(Layer::Total)[i]);
-            let v = luminance_variance(a.layer_variance(Layer::Total)[i])
-                + luminance_variance(b.layer_variance(Layer::Total)[i]);
-            n += 1;
-            d2 += (ya - yb).powi(2);
-            var += v;
-            mean += 0.5 * (ya + yb);
-            let k = ring_of(x, y, c, 4.0 * RING_PX);
-            if rings.len() <= k {
-                rings.resize(k + 1, (0, 0.0, 0.0, 0.0));
-            }
-            let r = &mut rings[k];
-            r.0 += 1;
-            r.1 += (ya - yb).powi(2);
-            r.2 += v;
-            r.3 += 0.5 * (ya + yb);
-        }
+    for (x, y, i) in mirror_pixels(&[a, b]) {
+        let ya = luminance(a.layer(Layer::Total)[i]);
+        let yb = luminance(b.layer(Layer::Total)[i]);
+        let v = luminance_variance(a.layer_variance(Layer::Total)[i])
+            + luminance_variance(b.layer_variance(Layer::Total)[i]);
+        n += 1;
+        d2 += (ya - yb).powi(2);
+        var += v;
+        mean += 0.5 * (ya + yb);
+        rings.add(x, y, [(ya - yb).powi(2), v, 0.5 * (ya + yb)]);
     }
     let by_radius = rings
-        .iter()
-        .enumerate()
-        .filter(|(_, r)| r.0 >= 16 && r.3 > 0.0)
-        .map(|(k, r)| {
-            let m = r.3 / r.0 as f64;
+        .populated()
+        .filter(|(_, _, s)| s[2] > 0.0)
+        .map(|(k, count, [d2, v, mean])| {
+            let m = mean / count;
             [
                 k as f64 * 4.0 * RING_PX,
                 (k + 1) as f64 * 4.0 * RING_PX,
-                (r.1 / r.0 as f64).sqrt() / m,
-                (r.2 / r.0 as f64).sqrt() / m,
+                (d2 / count).sqrt() / m,
+                (v / count).sqrt() / m,
             ]
         })
         .collect();
