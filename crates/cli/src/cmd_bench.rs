@@ -278,7 +278,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
                     *n,
                     &t,
                     bundle_work("analytic cone"),
-                    json!({ "kernel": "packet: wide::f64x4, 4 rays per step", "summary": summary_json(&s) }),
+                    json!({ "kernel": format!("packet: {}", katoptra_optics::packet::kernel_isa()), "summary": summary_json(&s) }),
                 ),
                 args.json,
             );
@@ -306,6 +306,9 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             );
         }
     }
+    /// The largest `--mesh-segments` product: 1024 x 1024 quads, 2 million triangles, some
+    /// 20 million BVH fragments (a few GB), beyond which the build would exhaust memory.
+    const MAX_MESH_QUADS: u64 = 1 << 20;
     if wanted("trace_mesh") {
         let (az, h) = match &args.mesh_segments {
             None => wl::MESH_SEGMENTS,
@@ -313,10 +316,14 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
                 let parsed = text
                     .split_once(['x', 'X'])
                     .and_then(|(a, b)| Some((a.trim().parse().ok()?, b.trim().parse().ok()?)))
-                    .filter(|&(a, b): &(u32, u32)| a >= 3 && b >= 1);
+                    .filter(|&(a, b): &(u32, u32)| {
+                        a >= 3 && b >= 1 && u64::from(a) * u64::from(b) <= MAX_MESH_QUADS
+                    });
                 parsed.ok_or_else(|| {
                     Failure::Input(vec![format!(
-                        "--mesh-segments: expected AZxH with AZ >= 3 and H >= 1, got {text:?}"
+                        "--mesh-segments: expected AZxH with AZ >= 3, H >= 1 and AZ * H <= \
+                         {MAX_MESH_QUADS} (about 2 million triangles; the BVH's fragments \
+                         take about 1 kB each), got {text:?}"
                     )])
                 })?
             }
@@ -507,7 +514,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
                 "arch": std::env::consts::ARCH,
                 "load_average_at_end": std::fs::read_to_string("/proc/loadavg").ok()
                     .map(|l| l.split_whitespace().take(3).collect::<Vec<_>>().join(" ")),
-                "simd": "f64x4 (wide), compiled for this build's target features",
+                "simd": katoptra_optics::packet::kernel_isa(),
             },
             "cases": results,
         });

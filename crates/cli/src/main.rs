@@ -93,7 +93,27 @@ impl From<katoptra_scene::SceneErrors> for Failure {
     }
 }
 
+/// A closed stdout (`katoptra spot ... --json | head`) ends the process quietly with the
+/// shell's status for SIGPIPE, 141, as Unix tools end, instead of `println!`'s panic. Output
+/// files are complete by then: every command prints after writing them.
+fn quiet_broken_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let msg = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if msg.starts_with("failed printing to stdout") && msg.contains("Broken pipe") {
+            std::process::exit(141);
+        }
+        default(info);
+    }));
+}
+
 fn main() -> ExitCode {
+    quiet_broken_pipe();
     let cli = Cli::parse();
     interrupt::install();
     if let Some(n) = cli.threads {

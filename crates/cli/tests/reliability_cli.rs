@@ -461,3 +461,56 @@ fn render_exr_and_sweep_csv_are_the_same_bytes_for_any_thread_count() {
     assert_eq!(csv[0], csv[1], "sweep CSV differs between 1 and 2 threads");
     assert_eq!(csv[1], csv[2], "sweep CSV differs between two runs");
 }
+
+/// A closed stdout (`katoptra schema | head -0`) ends katoptra quietly with status 141 (the
+/// shell's status for SIGPIPE), not with a panic message: the pipe's read end is closed
+/// before katoptra starts, so its first write fails.
+#[cfg(unix)]
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    for args in [
+        &["schema"][..],
+        &[
+            "spot",
+            FIG3,
+            "--direction",
+            "30,8",
+            "--distance-mm",
+            "1000",
+            "--rays",
+            "2000",
+            "--json",
+        ][..],
+    ] {
+        let (reader, writer) = std::io::pipe().expect("a pipe");
+        drop(reader);
+        let out = Command::new(env!("CARGO_BIN_EXE_katoptra"))
+            .args(args)
+            .current_dir(root())
+            .stdout(writer)
+            .output()
+            .expect("run katoptra");
+        let e = stderr(&out);
+        assert_eq!(out.status.code(), Some(141), "{args:?}: stderr: {e}");
+        assert!(!e.contains("panicked"), "{args:?}: stderr: {e}");
+    }
+}
+
+/// `bench --mesh-segments` beyond what memory holds is an input error, not an allocation
+/// failure.
+#[test]
+fn an_oversized_bench_mesh_is_an_input_error() {
+    let out = katoptra(&[
+        "bench",
+        "--case",
+        "trace_mesh",
+        "--mesh-segments",
+        "100000x100000",
+    ]);
+    input_error(&out, "--mesh-segments");
+    assert!(
+        stderr(&out).contains("AZ * H <= 1048576"),
+        "{}",
+        stderr(&out)
+    );
+}

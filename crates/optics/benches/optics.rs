@@ -257,19 +257,25 @@ fn chain(c: &mut Criterion) {
     let mut out = ChainOutput::default();
     let mut group = c.benchmark_group("forward_chain");
     group.throughput(Throughput::Elements(N as u64));
+    let soa_rays = RaySlices {
+        ox: &soa[0],
+        oy: &soa[1],
+        oz: &soa[2],
+        dx: &soa[3],
+        dy: &soa[4],
+        dz: &soa[5],
+    };
+    // The copy `forward` dispatches to on this CPU (AVX2 and FMA where present), and the
+    // portable one (the baseline target's SSE2).
     group.bench_function("cone_packet", |b| {
         b.iter(|| {
-            chain.forward(
-                RaySlices {
-                    ox: &soa[0],
-                    oy: &soa[1],
-                    oz: &soa[2],
-                    dx: &soa[3],
-                    dy: &soa[4],
-                    dz: &soa[5],
-                },
-                &mut out,
-            );
+            chain.forward(soa_rays, &mut out);
+            black_box(out.status[N - 1])
+        })
+    });
+    group.bench_function("cone_packet_portable", |b| {
+        b.iter(|| {
+            chain.forward_portable(soa_rays, &mut out);
             black_box(out.status[N - 1])
         })
     });

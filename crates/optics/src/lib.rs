@@ -13,6 +13,7 @@
 //!   `system_from_mirror` is the mirror pose (decentre, tilt).
 
 pub mod camera;
+pub mod lanes;
 pub mod lens;
 pub mod math;
 pub mod mirror;

@@ -12,10 +12,10 @@
 //! again) are marked [`ChainStatus::Fallback`] for the caller to trace the general way.
 
 use crate::camera::Camera;
+use crate::lanes::Lanes;
 use crate::mirror::{Cone, MirrorGeometry, MirrorShape, T_EPSILON};
 use crate::rig::Rig;
 use nalgebra::Isometry3;
-use wide::f64x4;
 
 /// Round-off tolerance of the cone's tip, relative to the ray's scale (as in `Cone::intersect`).
 const TIP_TOLERANCE: f64 = 1e-10;
@@ -165,7 +165,7 @@ pub struct ConeChain {
     y_max: f64,
 }
 
-type V = f64x4;
+type V = Lanes<LANES>;
 /// Rays per SIMD packet.
 pub const LANES: usize = 4;
 
@@ -210,6 +210,15 @@ fn l1(x: V, y: V, z: V) -> V {
 fn maybe_within_tip(m2: V, scale_hi: V) -> V {
     let lim = splat(TIP_TOLERANCE) * scale_hi;
     m2.simd_le(splat(1.01) * lim * lim)
+}
+
+/// Which copy of the kernel [`ConeChain::forward`] runs on this CPU.
+pub fn kernel_isa() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        return "avx2+fma (detected at run time), 4 f64 lanes";
+    }
+    "portable (the build's target features), 4 f64 lanes"
 }
 
 impl ConeChain {
@@ -466,7 +475,39 @@ impl ConeChain {
 
     /// Traces every ray of `rays` (system frame, heading from the world toward the rig)
     /// through the chain, writing `out[..rays.len()]` (resized to fit).
+    ///
+    /// On an x86-64 CPU with AVX2 and FMA this runs a copy of the kernel compiled for them
+    /// (the binary itself targets baseline x86-64). The results are the same bits: the
+    /// operations are the same IEEE-754 ones, and Rust never contracts `a * b + c` into a
+    /// fused multiply-add on its own (`crates/trace/tests/batch_equivalence.rs` checks the
+    /// copy the test machine runs against the general path, ray by ray).
     pub fn forward(&self, rays: RaySlices<'_>, out: &mut ChainOutput) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // The one `unsafe` of the workspace: calling a function compiled for CPU
+            // features the baseline target lacks.
+            #[allow(unsafe_code)]
+            // SAFETY: the CPU has AVX2 and FMA, detected at run time just above.
+            unsafe {
+                self.forward_avx2(rays, out);
+            }
+            return;
+        }
+        self.forward_portable(rays, out);
+    }
+
+    /// [`Self::forward`] for CPUs with AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn forward_avx2(&self, rays: RaySlices<'_>, out: &mut ChainOutput) {
+        self.forward_portable(rays, out);
+    }
+
+    /// [`Self::forward`] compiled for the target the crate is compiled for, whatever the CPU
+    /// (public so that tests can compare it with the copy `forward` dispatches to).
+    #[inline(always)]
+    pub fn forward_portable(&self, rays: RaySlices<'_>, out: &mut ChainOutput) {
         let n = rays.len();
         if out.len() < n {
             out.resize(n);

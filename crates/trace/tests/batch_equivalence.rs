@@ -58,6 +58,33 @@ fn check(rig: &Rig, buf: &RayBuffer) -> [usize; 9] {
         seen += 1;
     });
     assert_eq!(seen, buf.len());
+    // The kernel `forward` dispatched to (AVX2 and FMA where the CPU has them) and the
+    // portable one give the same bits.
+    let chain = ConeChain::new(rig).expect("a chain rig");
+    let mut portable = katoptra_optics::packet::ChainOutput::default();
+    chain.forward_portable(buf.slices(), &mut portable);
+    let (a, b) = (batch.output(), &portable);
+    let n = buf.len();
+    assert_eq!(a.status[..n], b.status[..n]);
+    assert_eq!(a.reflected[..n], b.reflected[..n]);
+    for (x, y) in [
+        (&a.pixel_x, &b.pixel_x),
+        (&a.pixel_y, &b.pixel_y),
+        (&a.sensor_x, &b.sensor_x),
+        (&a.sensor_y, &b.sensor_y),
+        (&a.lens_x, &b.lens_x),
+        (&a.lens_y, &b.lens_y),
+        (&a.mirror_x, &b.mirror_x),
+        (&a.mirror_y, &b.mirror_y),
+    ] {
+        for i in 0..n {
+            assert_eq!(
+                x[i].to_bits(),
+                y[i].to_bits(),
+                "ray {i}: dispatched vs portable"
+            );
+        }
+    }
     let mut by_status = [0usize; 9];
     for &s in &batch.output().status[..buf.len()] {
         by_status[ChainStatus::from_code(s) as usize] += 1;
