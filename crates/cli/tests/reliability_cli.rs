@@ -377,12 +377,7 @@ fn spot_and_footprint_json_are_the_same_bytes_for_any_thread_count() {
         "17",
         "--json",
     ];
-    let a = with_threads("1", &spot).stdout;
-    let b = with_threads("2", &spot).stdout;
-    let c = with_threads("2", &spot).stdout;
-    assert!(!a.is_empty());
-    assert_eq!(a, b, "spot JSON differs between 1 and 2 threads");
-    assert_eq!(b, c, "spot JSON differs between two runs");
+    same_stdout_for_any_thread_count("spot", &spot);
     let fp = [
         "footprint",
         FIG3,
@@ -394,12 +389,17 @@ fn spot_and_footprint_json_are_the_same_bytes_for_any_thread_count() {
         "17",
         "--json",
     ];
-    let a = with_threads("1", &fp).stdout;
-    let b = with_threads("2", &fp).stdout;
-    let c = with_threads("2", &fp).stdout;
+    same_stdout_for_any_thread_count("footprint", &fp);
+}
+
+/// `args` print the same non-empty stdout on 1 thread, on 2 threads and on 2 threads again.
+fn same_stdout_for_any_thread_count(what: &str, args: &[&str]) {
+    let a = with_threads("1", args).stdout;
+    let b = with_threads("2", args).stdout;
+    let c = with_threads("2", args).stdout;
     assert!(!a.is_empty());
-    assert_eq!(a, b, "footprint JSON differs between 1 and 2 threads");
-    assert_eq!(b, c, "footprint JSON differs between two runs");
+    assert_eq!(a, b, "{what} JSON differs between 1 and 2 threads");
+    assert_eq!(b, c, "{what} JSON differs between two runs");
 }
 
 #[test]
