@@ -93,6 +93,12 @@ impl Problems {
             }
         }
     }
+
+    /// `--seed`: a non-negative integer, if given. Commands that read a scene fall back to
+    /// the scene's `run.seed`; the studies (`validate`, `compare`, `unwarp-study`) to 1.
+    pub fn seed(&mut self, value: Option<&str>) -> Option<u64> {
+        value.and_then(|s| self.integer("--seed", s))
+    }
 }
 
 /// Loads the scene and reports its problems together with the flags' problems.

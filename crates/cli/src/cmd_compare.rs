@@ -69,11 +69,7 @@ fn positive(p: &mut Problems, flag: &str, v: &Option<String>) -> Option<f64> {
 
 pub fn run_cmd(args: CompareArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
-    let seed = args
-        .seed
-        .as_deref()
-        .and_then(|s| p.integer("--seed", s))
-        .unwrap_or(1);
+    let seed = p.seed(args.seed.as_deref()).unwrap_or(1);
     let distance = positive(&mut p, "--distance-mm", &args.distance_mm);
     let locus_target = positive(&mut p, "--locus-target-mm", &args.locus_target_mm);
     let blur_target = positive(&mut p, "--blur-target-px", &args.blur_target_px);

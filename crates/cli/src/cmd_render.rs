@@ -59,7 +59,7 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
         }
         Some(n as u32)
     });
-    let seed = args.seed.as_deref().and_then(|s| p.integer("--seed", s));
+    let seed = p.seed(args.seed.as_deref());
     let width = args
         .width
         .as_deref()

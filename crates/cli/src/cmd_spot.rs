@@ -105,7 +105,7 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
         .rays
         .as_deref()
         .and_then(|r| p.positive_integer("--rays", r));
-    let seed = args.seed.as_deref().and_then(|s| p.integer("--seed", s));
+    let seed = p.seed(args.seed.as_deref());
     if let Some(path) = &args.plot {
         p.plot_path("--plot", path);
     }

@@ -230,7 +230,7 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
         .rays
         .as_deref()
         .and_then(|r| p.positive_integer("--rays", r));
-    let seed = args.seed.as_deref().and_then(|s| p.integer("--seed", s));
+    let seed = p.seed(args.seed.as_deref());
     let shard = match args.shard.as_deref().map(Shard::parse) {
         Some(Ok(s)) => Some(s),
         Some(Err(e)) => {

@@ -545,11 +545,7 @@ pub fn run_study(args: UnwarpStudyArgs) -> Result<(), Failure> {
     use katoptra_analysis::studies::{Case, Settings};
     use katoptra_analysis::unwarp::{Figure9Options, FocusChoice, figure9_with, figure12};
     let mut p = Problems::default();
-    let seed = args
-        .seed
-        .as_deref()
-        .and_then(|s| p.integer("--seed", s))
-        .unwrap_or(1);
+    let seed = p.seed(args.seed.as_deref()).unwrap_or(1);
     let focus = match args.focus.as_deref().map(str::trim) {
         None | Some("board") => Some(FocusChoice::Board),
         Some("scene") => Some(FocusChoice::Scene),

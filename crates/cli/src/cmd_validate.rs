@@ -25,11 +25,7 @@ pub struct ValidateArgs {
 
 pub fn run_cmd(args: ValidateArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
-    let seed = args
-        .seed
-        .as_deref()
-        .and_then(|s| p.integer("--seed", s))
-        .unwrap_or(1);
+    let seed = p.seed(args.seed.as_deref()).unwrap_or(1);
     let (fig2, fig3) = match args.scenes.as_slice() {
         [] => (
             PathBuf::from("scenes/lin-bajcsy-2001-fig2.json"),
