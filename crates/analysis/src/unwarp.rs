@@ -38,7 +38,7 @@ use katoptra_optics::math::{azimuth, direction_from_az_el, elevation, wrap_angle
 use katoptra_optics::world::World;
 use katoptra_optics::{MirrorShape, Ray, Rig, Sensor, Vec2, Vec3};
 use katoptra_trace::path::{BackwardEnd, backward_path};
-use katoptra_trace::render::cmj_2d;
+use katoptra_trace::render::Cmj;
 use katoptra_trace::{PathClass, trace_footprint};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -1115,6 +1115,7 @@ fn splitmix64(mut z: u64) -> u64 {
 pub fn render_view(world: &World, view: &View, origin: &Vec3, spp: u32, seed: u64) -> RgbImage {
     let (w, h) = (view.width(), view.height());
     let spp = spp.max(1);
+    let cmj = Cmj::new(spp);
     let pixels: Vec<[f32; 3]> = (0..h)
         .into_par_iter()
         .flat_map_iter(|y| {
@@ -1123,7 +1124,7 @@ pub fn render_view(world: &World, view: &View, origin: &Vec3, spp: u32, seed: u6
                 let pattern = splitmix64(seed ^ splitmix64(index)) as u32;
                 let mut sum = [0.0f64; 3];
                 for s in 0..spp {
-                    let j = cmj_2d(s, spp, pattern) - Vec2::new(0.5, 0.5);
+                    let j = cmj.sample(s, pattern) - Vec2::new(0.5, 0.5);
                     let d = view.direction(Vec2::new(x as f64 + j.x, y as f64 + j.y));
                     let c = world.trace(&Ray::new(*origin, d)).radiance;
                     for k in 0..3 {

@@ -15,7 +15,7 @@ use katoptra_optics::{
 };
 use katoptra_trace::bench::{self as wl, Kernel};
 use katoptra_trace::render::{
-    PixelWindow, RenderSample, RenderSettings, pixel_sample, tiles, trace_render_sample,
+    Cmj, PixelWindow, RenderSample, RenderSettings, pixel_sample, tiles, trace_render_sample,
 };
 use katoptra_trace::{ImportanceRegion, trace_footprint, trace_spot};
 use nalgebra::Isometry3;
@@ -140,13 +140,18 @@ fn sampling(c: &mut Criterion) {
         })
     });
     // Backward: the render's 4-D sample (pixel area x pupil, correlated multi-jittered).
+    let cmj64 = Cmj::new(64);
     group.bench_function("render_pixel_sample_64spp", |b| {
         b.iter(|| {
             (0..N)
                 .map(|s| {
-                    black_box(pixel_sample(s % 64, 64, [s / 64, 0x9e37_79b9 ^ (s / 64)]))
-                        .1
-                        .x
+                    black_box(pixel_sample(
+                        s % 64,
+                        &cmj64,
+                        [s / 64, 0x9e37_79b9 ^ (s / 64)],
+                    ))
+                    .1
+                    .x
                 })
                 .sum::<f64>()
         })
@@ -161,7 +166,7 @@ fn sampling(c: &mut Criterion) {
         b.iter(|| {
             (0..N)
                 .map(|s| {
-                    let (offset, stop) = pixel_sample(s % 64, 64, [s / 64, 7]);
+                    let (offset, stop) = pixel_sample(s % 64, &cmj64, [s / 64, 7]);
                     black_box(trace_render_sample(&rig, &world, centre + offset, stop)).radiance[0]
                 })
                 .sum::<f64>()
@@ -185,7 +190,7 @@ fn sampling(c: &mut Criterion) {
     // The film estimator alone: accumulating fixed samples.
     let samples: Vec<RenderSample> = (0..N)
         .map(|s| {
-            let (offset, stop) = pixel_sample(s % 64, 64, [s / 64, 7]);
+            let (offset, stop) = pixel_sample(s % 64, &cmj64, [s / 64, 7]);
             trace_render_sample(&rig, &world, centre + offset, stop)
         })
         .collect();

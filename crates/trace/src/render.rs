@@ -213,42 +213,112 @@ pub fn trace_render_sample(rig: &Rig, world: &World, pixel: Vec2, stop_unit: Vec
     }
 }
 
-/// Kensler's hashed permutation of `0..len` (2013, listing 3): the image of `i` under a
-/// pseudo-random permutation chosen by `pattern`, by cycle-walking a bijective hash on the
-/// next power of two. `len >= 1`, `i < len`.
+/// The smallest `2^k - 1` that covers `len - 1`: the mask of Kensler's permutation.
 #[inline]
-pub fn permute(mut i: u32, len: u32, pattern: u32) -> u32 {
+fn permutation_mask(len: u32) -> u32 {
     let mut w = len - 1;
     w |= w >> 1;
     w |= w >> 2;
     w |= w >> 4;
     w |= w >> 8;
     w |= w >> 16;
-    let p = pattern;
-    loop {
-        i ^= p;
-        i = i.wrapping_mul(0xe170_893d);
-        i ^= p >> 16;
-        i ^= (i & w) >> 4;
-        i ^= p >> 8;
-        i = i.wrapping_mul(0x0929_eb3f);
-        i ^= p >> 23;
-        i ^= (i & w) >> 1;
-        i = i.wrapping_mul(1 | p >> 27);
-        i = i.wrapping_mul(0x6935_fa69);
-        i ^= (i & w) >> 11;
-        i = i.wrapping_mul(0x74dc_b303);
-        i ^= (i & w) >> 2;
-        i = i.wrapping_mul(0x9e50_1cc3);
-        i ^= (i & w) >> 2;
-        i = i.wrapping_mul(0xc860_a3df);
-        i &= w;
-        i ^= i >> 5;
-        if i < len {
-            break;
+    w
+}
+
+/// One round of Kensler's bijective hash on `0..=w` (`w = 2^k - 1`), the step that
+/// [`permute`] repeats until the result falls below `len` (2013, listing 3).
+#[inline]
+fn permutation_hash(mut i: u32, w: u32, p: u32) -> u32 {
+    i ^= p;
+    i = i.wrapping_mul(0xe170_893d);
+    i ^= p >> 16;
+    i ^= (i & w) >> 4;
+    i ^= p >> 8;
+    i = i.wrapping_mul(0x0929_eb3f);
+    i ^= p >> 23;
+    i ^= (i & w) >> 1;
+    i = i.wrapping_mul(1 | p >> 27);
+    i = i.wrapping_mul(0x6935_fa69);
+    i ^= (i & w) >> 11;
+    i = i.wrapping_mul(0x74dc_b303);
+    i ^= (i & w) >> 2;
+    i = i.wrapping_mul(0x9e50_1cc3);
+    i ^= (i & w) >> 2;
+    i = i.wrapping_mul(0xc860_a3df);
+    i &= w;
+    i ^= i >> 5;
+    i
+}
+
+/// Kensler's hashed permutation of `0..len` (2013, listing 3): the image of `i` under a
+/// pseudo-random permutation chosen by `pattern`, by cycle-walking a bijective hash on the
+/// next power of two. `len >= 1`, `i < len`.
+#[inline]
+pub fn permute(i: u32, len: u32, pattern: u32) -> u32 {
+    Permutation::new(len).apply(i, pattern)
+}
+
+/// [`permute`] for one `len`, with what depends on `len` alone computed once: the mask, and
+/// whether `len` is a power of two, when the final `mod len` is the mask itself (the same
+/// number: `x mod 2^k = x & (2^k - 1)`), not a 64-bit division.
+#[derive(Clone, Copy, Debug)]
+struct Permutation {
+    len: u32,
+    mask: u32,
+    power_of_two: bool,
+}
+
+impl Permutation {
+    fn new(len: u32) -> Permutation {
+        Permutation {
+            len,
+            mask: permutation_mask(len),
+            power_of_two: len.is_power_of_two(),
         }
     }
-    ((i as u64 + p as u64) % len as u64) as u32
+
+    #[inline]
+    fn apply(&self, mut i: u32, pattern: u32) -> u32 {
+        let (len, w, p) = (self.len, self.mask, pattern);
+        loop {
+            i = permutation_hash(i, w, p);
+            if i < len {
+                break;
+            }
+        }
+        let sum = i as u64 + p as u64;
+        if self.power_of_two {
+            (sum & w as u64) as u32
+        } else {
+            (sum % len as u64) as u32
+        }
+    }
+}
+
+/// Division by a positive integer `d` as `f64`; by a power of two as the multiplication by
+/// its reciprocal, which is exact, so the quotient is the same number (both are the
+/// correctly rounded `x 2^-k`), without a division's latency.
+#[derive(Clone, Copy, Debug)]
+struct Divisor {
+    d: f64,
+    reciprocal: Option<f64>,
+}
+
+impl Divisor {
+    fn new(d: u32) -> Divisor {
+        Divisor {
+            d: d as f64,
+            reciprocal: d.is_power_of_two().then(|| 1.0 / d as f64),
+        }
+    }
+
+    #[inline]
+    fn divide(&self, x: f64) -> f64 {
+        match self.reciprocal {
+            Some(r) => x * r,
+            None => x / self.d,
+        }
+    }
 }
 
 /// Kensler's hashed uniform number in `[0, 1)` for index `i` and pattern `pattern`
@@ -275,25 +345,70 @@ pub fn hash_float(mut i: u32, pattern: u32) -> f64 {
 /// when `N = m n`), and in `N` strata along each axis.
 #[inline]
 pub fn cmj_2d(s: u32, n_samples: u32, pattern: u32) -> Vec2 {
-    let m = ((n_samples as f64).sqrt() as u32).max(1);
-    let n = n_samples.div_ceil(m);
-    let s = permute(s, n_samples, pattern.wrapping_mul(0x5163_3e2d));
-    let sx = permute(s % m, m, pattern.wrapping_mul(0x68bc_21eb));
-    let sy = permute(s / m, n, pattern.wrapping_mul(0x02e5_be93));
-    let jx = hash_float(s, pattern.wrapping_mul(0x967a_889b));
-    let jy = hash_float(s, pattern.wrapping_mul(0x368c_c8b7));
-    Vec2::new(
-        (sx as f64 + (sy as f64 + jx) / n as f64) / m as f64,
-        (s as f64 + jy) / n_samples as f64,
-    )
+    Cmj::new(n_samples).sample(s, pattern)
 }
 
-/// The 4-D sample `s` of a pixel with pattern seeds `patterns = [pixel, pupil]`: the offset
-/// from the pixel centre in `[-0.5, 0.5)^2` (pixels) and the stop point in the unit disk.
+/// The correlated multi-jittered patterns of one sample count: [`cmj_2d`] with what depends
+/// on the count alone (the grid, the permutations' masks, the divisors) computed once, for
+/// the loops that draw many samples of one count. Gives [`cmj_2d`]'s numbers bit for bit.
+#[derive(Clone, Copy, Debug)]
+pub struct Cmj {
+    /// `s % m` and `s / m` as a mask and a shift when `m` is a power of two.
+    m: u32,
+    m_shift: Option<u32>,
+    all: Permutation,
+    x: Permutation,
+    y: Permutation,
+    by_m: Divisor,
+    by_n: Divisor,
+    by_count: Divisor,
+}
+
+impl Cmj {
+    /// The patterns of `n_samples >= 1` samples.
+    pub fn new(n_samples: u32) -> Cmj {
+        let n_samples = n_samples.max(1);
+        let m = ((n_samples as f64).sqrt() as u32).max(1);
+        let n = n_samples.div_ceil(m);
+        Cmj {
+            m,
+            m_shift: m.is_power_of_two().then(|| m.trailing_zeros()),
+            all: Permutation::new(n_samples),
+            x: Permutation::new(m),
+            y: Permutation::new(n),
+            by_m: Divisor::new(m),
+            by_n: Divisor::new(n),
+            by_count: Divisor::new(n_samples),
+        }
+    }
+
+    /// Sample `s < n_samples` of pattern `pattern`.
+    #[inline]
+    pub fn sample(&self, s: u32, pattern: u32) -> Vec2 {
+        let s = self.all.apply(s, pattern.wrapping_mul(0x5163_3e2d));
+        let (column, row) = match self.m_shift {
+            Some(k) => (s & (self.m - 1), s >> k),
+            None => (s % self.m, s / self.m),
+        };
+        let sx = self.x.apply(column, pattern.wrapping_mul(0x68bc_21eb));
+        let sy = self.y.apply(row, pattern.wrapping_mul(0x02e5_be93));
+        let jx = hash_float(s, pattern.wrapping_mul(0x967a_889b));
+        let jy = hash_float(s, pattern.wrapping_mul(0x368c_c8b7));
+        Vec2::new(
+            self.by_m
+                .divide(sx as f64 + self.by_n.divide(sy as f64 + jx)),
+            self.by_count.divide(s as f64 + jy),
+        )
+    }
+}
+
+/// The 4-D sample `s` of a pixel with pattern seeds `patterns = [pixel, pupil]` from the
+/// patterns `cmj` of the render's sample count: the offset from the pixel centre in
+/// `[-0.5, 0.5)^2` (pixels) and the stop point in the unit disk.
 #[inline]
-pub fn pixel_sample(s: u32, spp: u32, patterns: [u32; 2]) -> (Vec2, Vec2) {
-    let area = cmj_2d(s, spp, patterns[0]);
-    let pupil = cmj_2d(s, spp, patterns[1]);
+pub fn pixel_sample(s: u32, cmj: &Cmj, patterns: [u32; 2]) -> (Vec2, Vec2) {
+    let area = cmj.sample(s, patterns[0]);
+    let pupil = cmj.sample(s, patterns[1]);
     (area - Vec2::new(0.5, 0.5), concentric_disk(pupil))
 }
 
@@ -311,6 +426,7 @@ pub fn render_tile(
     mut sink: impl FnMut(u32, u32, &RenderSample),
 ) {
     let spp = settings.spp.max(1);
+    let cmj = Cmj::new(spp);
     let mut rng = chunk_rng(settings.seed, Stream::Render, tile.index);
     let t = tile.full;
     for y in t.y0..t.y0 + t.height {
@@ -321,7 +437,7 @@ pub fn render_tile(
             }
             let centre = Vec2::new(x as f64, y as f64);
             for s in 0..spp {
-                let (offset, stop_unit) = pixel_sample(s, spp, patterns);
+                let (offset, stop_unit) = pixel_sample(s, &cmj, patterns);
                 let sample = trace_render_sample(rig, world, centre + offset, stop_unit);
                 sink(x, y, &sample);
             }
@@ -350,6 +466,52 @@ pub fn resampled_sensor(sensor: &Sensor, width_px: u32, height_px: u32) -> Senso
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Kensler's listings 3 and 5 as written (the hash round shared), with every `mod`, `/`
+    /// and mask computed per call: the reference that [`Cmj`]'s precomputed masks, shifts and reciprocals must
+    /// reproduce bit for bit.
+    fn kensler_cmj(s: u32, n_samples: u32, pattern: u32) -> Vec2 {
+        fn permute_ref(mut i: u32, len: u32, p: u32) -> u32 {
+            let w = permutation_mask(len);
+            loop {
+                i = permutation_hash(i, w, p);
+                if i < len {
+                    break;
+                }
+            }
+            ((i as u64 + p as u64) % len as u64) as u32
+        }
+        let m = ((n_samples as f64).sqrt() as u32).max(1);
+        let n = n_samples.div_ceil(m);
+        let s = permute_ref(s, n_samples, pattern.wrapping_mul(0x5163_3e2d));
+        let sx = permute_ref(s % m, m, pattern.wrapping_mul(0x68bc_21eb));
+        let sy = permute_ref(s / m, n, pattern.wrapping_mul(0x02e5_be93));
+        let jx = hash_float(s, pattern.wrapping_mul(0x967a_889b));
+        let jy = hash_float(s, pattern.wrapping_mul(0x368c_c8b7));
+        Vec2::new(
+            (sx as f64 + (sy as f64 + jx) / n as f64) / m as f64,
+            (s as f64 + jy) / n_samples as f64,
+        )
+    }
+
+    #[test]
+    fn precomputed_patterns_give_kenslers_numbers_bit_for_bit() {
+        // Every count up to 300 (squares of powers of two, other squares, primes, m n != N)
+        // and 4096; patterns with high bits set reach the hash's `p >> 27` and `p >> 23`.
+        let counts = (1u32..=300).chain([1024, 4096]);
+        for n_samples in counts {
+            let cmj = Cmj::new(n_samples);
+            for pattern in [0u32, 7, 0x9e37_79b9, 0xffff_ffff] {
+                for s in 0..n_samples {
+                    let (got, want) = (cmj.sample(s, pattern), kensler_cmj(s, n_samples, pattern));
+                    assert!(
+                        got.x.to_bits() == want.x.to_bits() && got.y.to_bits() == want.y.to_bits(),
+                        "N {n_samples}, pattern {pattern:#x}, s {s}: {got:?} != {want:?}"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn permute_is_a_permutation() {
