@@ -46,3 +46,57 @@ fn doc_covers_every_field() {
         );
     }
 }
+
+/// Every property name and string enum value anywhere in a JSON Schema.
+fn schema_words(node: &serde_json::Value, keys: &mut Vec<String>, enums: &mut Vec<String>) {
+    match node {
+        serde_json::Value::Object(map) => {
+            if let Some(serde_json::Value::Object(props)) = map.get("properties") {
+                keys.extend(props.keys().cloned());
+            }
+            for tag in ["enum", "const"] {
+                let values = match map.get(tag) {
+                    Some(serde_json::Value::Array(values)) => values.clone(),
+                    Some(value) => vec![value.clone()],
+                    None => vec![],
+                };
+                enums.extend(values.iter().filter_map(|v| v.as_str().map(str::to_string)));
+            }
+            map.values().for_each(|v| schema_words(v, keys, enums));
+        }
+        serde_json::Value::Array(items) => items.iter().for_each(|v| schema_words(v, keys, enums)),
+        _ => {}
+    }
+}
+
+/// The fuzz targets' dictionaries (fuzz/dicts/, docs/reliability.md#fuzzing) are generated
+/// from the schema; a key or enum value added to the format must reach them, or the fuzzers
+/// stop exercising it.
+#[test]
+fn fuzz_dictionaries_cover_every_key_and_enum_value() {
+    let dicts = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/dicts");
+    let read = |name: &str| std::fs::read_to_string(dicts.join(name)).unwrap_or_default();
+    let (scene, overrides) = (read("scene.dict"), read("overrides.dict"));
+    let (mut keys, mut enums) = (Vec::new(), Vec::new());
+    schema_words(&katoptra_scene::json_schema(), &mut keys, &mut enums);
+    assert!(keys.len() > 50 && enums.len() > 20, "{keys:?} {enums:?}");
+    let mut missing = Vec::new();
+    for k in &keys {
+        if !scene.contains(&format!("=\"\\\"{k}\\\":\"")) {
+            missing.push(format!("scene.dict: key {k:?}"));
+        }
+    }
+    for e in &enums {
+        if !scene.contains(&format!("=\"\\\"{e}\\\"\"")) {
+            missing.push(format!("scene.dict: value {e:?}"));
+        }
+        if !overrides.contains(&format!("=\"{e}\"")) {
+            missing.push(format!("overrides.dict: value {e:?}"));
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "the fuzz dictionaries are stale (regenerate: `katoptra schema | python3 \
+         fuzz/dicts/generate.py fuzz/dicts`): {missing:?}"
+    );
+}
