@@ -69,7 +69,84 @@ pub fn parse_mesh(
     Ok(soup)
 }
 
+/// The OBJ elements a face index can refer to: `v`, `vt`, `vn`, in the order of the index's
+/// slash-separated parts (`v/vt/vn`).
+const OBJ_ELEMENTS: [(&str, &str); 3] = [
+    ("v", "vertex"),
+    ("vt", "texture coordinate"),
+    ("vn", "normal"),
+];
+
+/// Checks every index of the `f` and `l` lines before tobj sees them: an OBJ index is 1-based
+/// (`1..=count`) or relative (`-1` the element defined last before the line). tobj 4.0.5
+/// turns an index outside these ranges into a wrapped `usize` and multiplies it by 3
+/// unchecked for texture coordinates and normals, which panics in builds with overflow
+/// checks (found by the `mesh` fuzz target; docs/reliability.md#fuzzing). Positive indices
+/// may refer forward (tobj resolves them after reading the file), so they are checked against
+/// the file's totals, relative ones against the counts up to their line. Lines that are not
+/// UTF-8 or whose indices do not parse are left to tobj, which rejects them.
+fn check_obj_indices(bytes: &[u8], shown: &str) -> Result<(), String> {
+    let lines = || {
+        bytes
+            .split(|&b| b == b'\n')
+            .map(|l| std::str::from_utf8(l).ok())
+    };
+    let mut totals = [0i128; 3];
+    for words in lines().flatten().map(str::split_whitespace) {
+        if let Some(k) = words
+            .take(1)
+            .filter_map(|w| OBJ_ELEMENTS.iter().position(|(tag, _)| *tag == w))
+            .next()
+        {
+            totals[k] += 1;
+        }
+    }
+    let mut seen = [0i128; 3];
+    for (n, line) in lines().enumerate() {
+        let Some(line) = line else { continue };
+        let mut words = line.split_whitespace();
+        match words.next() {
+            Some(tag) => {
+                if let Some(k) = OBJ_ELEMENTS.iter().position(|(t, _)| *t == tag) {
+                    seen[k] += 1;
+                    continue;
+                }
+                if tag != "f" && tag != "l" {
+                    continue;
+                }
+            }
+            None => continue,
+        }
+        for vertex in words {
+            for (k, part) in vertex.split('/').enumerate().take(3) {
+                let Ok(index) = part.parse::<i128>() else {
+                    continue;
+                };
+                let (tag, what) = OBJ_ELEMENTS[k];
+                let problem = if index == 0 {
+                    Some("OBJ indices start at 1".to_string())
+                } else if index > totals[k] {
+                    Some(format!("the file has {} `{tag}` lines", totals[k]))
+                } else if index < 0 && -index > seen[k] {
+                    Some(format!("only {} `{tag}` lines come before it", seen[k]))
+                } else {
+                    None
+                };
+                if let Some(problem) = problem {
+                    return Err(format!(
+                        "cannot read {shown}: line {}: {what} index {index} in {vertex:?} is out \
+                         of range ({problem})",
+                        n + 1
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 fn load_obj(bytes: &[u8], shown: &str) -> Result<TriangleSoup, String> {
+    check_obj_indices(bytes, shown)?;
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,

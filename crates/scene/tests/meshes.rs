@@ -151,3 +151,48 @@ fn lens_inside_a_file_mesh_is_caught() {
         .is_ok()
     );
 }
+
+/// Face indices outside the file's vertices, texture coordinates or normals are an error
+/// naming the line, never a panic. tobj 4.0.5 turns such an index into a wrapped `usize` and
+/// multiplies it by 3 unchecked for texture coordinates and normals: an overflow panic in
+/// builds with overflow checks (the fuzz target `mesh` found it with `f 1//-12`, kept as the
+/// fixture `face-normal-index-out-of-range.obj`), a wrapped index in release builds.
+#[test]
+fn obj_face_indices_out_of_range_are_errors() {
+    use katoptra_scene::{MeshFormat, parse_mesh};
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/face-normal-index-out-of-range.obj");
+    let found_by_fuzzer = std::fs::read(&fixture).unwrap();
+    let head = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n";
+    let cases: Vec<(Vec<u8>, &str)> = vec![
+        (found_by_fuzzer, "line 9"),
+        (format!("{head}f 1//-12 2//1 3//1\n").into_bytes(), "line 6"),
+        (format!("{head}f 1/-2 2/1 3/1\n").into_bytes(), "line 6"),
+        (format!("{head}f -4 2 3\n").into_bytes(), "line 6"),
+        (
+            format!("{head}f 1//6148914691236517206 2//1 3//1\n").into_bytes(),
+            "line 6",
+        ),
+        (
+            format!("{head}f 1/9223372036854775807 2 3\n").into_bytes(),
+            "line 6",
+        ),
+        (format!("{head}f 1 2 4\n").into_bytes(), "line 6"),
+        (format!("{head}f 0 2 3\n").into_bytes(), "line 6"),
+        (format!("{head}\nl 1 -9\n").into_bytes(), "line 7"),
+    ];
+    for (bytes, line) in cases {
+        let text = String::from_utf8_lossy(&bytes).into_owned();
+        match parse_mesh(&bytes, MeshFormat::Obj, "m.obj", 1.0) {
+            Ok(soup) => panic!("{text:?} loaded: {soup:?}"),
+            Err(message) => assert!(
+                message.starts_with("cannot read m.obj: ") && message.contains(line),
+                "{text:?}: {message}"
+            ),
+        }
+    }
+    // Relative indices that stay inside, and forward references, still load.
+    let ok = format!("{head}f -3/-1/-1 -2/1/1 -1/1/-1\nf 1 2 5\nv 1 1 0\nv 1 1 1\n");
+    let soup = parse_mesh(ok.as_bytes(), MeshFormat::Obj, "m.obj", 1.0);
+    assert!(soup.is_ok_and(|s| s.indices.len() == 2));
+}

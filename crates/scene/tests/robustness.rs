@@ -69,6 +69,7 @@ const KINDS: &[&str] = &[
     "front_focal_plane",
     "empty.obj",
     "nan-vertex.obj",
+    "face-normal-index-out-of-range.obj",
     "truncated.stl",
 ];
 
