@@ -127,7 +127,7 @@ fn check_obj_indices(bytes: &[u8], shown: &str) -> Result<(), String> {
                     Some("OBJ indices start at 1".to_string())
                 } else if index > totals[k] {
                     Some(format!("the file has {} `{tag}` lines", totals[k]))
-                } else if index < 0 && -index > seen[k] {
+                } else if index < -seen[k] {
                     Some(format!("only {} `{tag}` lines come before it", seen[k]))
                 } else {
                     None

@@ -177,6 +177,10 @@ fn obj_face_indices_out_of_range_are_errors() {
             format!("{head}f 1/9223372036854775807 2 3\n").into_bytes(),
             "line 6",
         ),
+        (
+            format!("{head}f 1//{} 2 3\n", i128::MIN).into_bytes(),
+            "line 6",
+        ),
         (format!("{head}f 1 2 4\n").into_bytes(), "line 6"),
         (format!("{head}f 0 2 3\n").into_bytes(), "line 6"),
         (format!("{head}\nl 1 -9\n").into_bytes(), "line 7"),
