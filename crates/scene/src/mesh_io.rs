@@ -86,18 +86,15 @@ const OBJ_ELEMENTS: [(&str, &str); 3] = [
 /// the file's totals, relative ones against the counts up to their line. Lines that are not
 /// UTF-8 or whose indices do not parse are left to tobj, which rejects them.
 fn check_obj_indices(bytes: &[u8], shown: &str) -> Result<(), String> {
+    let element = |tag: &str| OBJ_ELEMENTS.iter().position(|(t, _)| *t == tag);
     let lines = || {
         bytes
             .split(|&b| b == b'\n')
             .map(|l| std::str::from_utf8(l).ok())
     };
     let mut totals = [0i128; 3];
-    for words in lines().flatten().map(str::split_whitespace) {
-        if let Some(k) = words
-            .take(1)
-            .filter_map(|w| OBJ_ELEMENTS.iter().position(|(tag, _)| *tag == w))
-            .next()
-        {
+    for line in lines().flatten() {
+        if let Some(k) = line.split_whitespace().next().and_then(element) {
             totals[k] += 1;
         }
     }
@@ -105,17 +102,13 @@ fn check_obj_indices(bytes: &[u8], shown: &str) -> Result<(), String> {
     for (n, line) in lines().enumerate() {
         let Some(line) = line else { continue };
         let mut words = line.split_whitespace();
-        match words.next() {
-            Some(tag) => {
-                if let Some(k) = OBJ_ELEMENTS.iter().position(|(t, _)| *t == tag) {
-                    seen[k] += 1;
-                    continue;
-                }
-                if tag != "f" && tag != "l" {
-                    continue;
-                }
-            }
-            None => continue,
+        let Some(tag) = words.next() else { continue };
+        if let Some(k) = element(tag) {
+            seen[k] += 1;
+            continue;
+        }
+        if tag != "f" && tag != "l" {
+            continue;
         }
         for vertex in words {
             for (k, part) in vertex.split('/').enumerate().take(3) {

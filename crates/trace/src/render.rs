@@ -258,14 +258,13 @@ pub fn permute(i: u32, len: u32, pattern: u32) -> u32 {
     Permutation::new(len).apply(i, pattern)
 }
 
-/// [`permute`] for one `len`, with what depends on `len` alone computed once: the mask, and
-/// whether `len` is a power of two, when the final `mod len` is the mask itself (the same
-/// number: `x mod 2^k = x & (2^k - 1)`), not a 64-bit division.
+/// [`permute`] for one `len`, with its mask computed once. When `len` is a power of two
+/// (`mask == len - 1`) the final `mod len` is the mask itself (the same number:
+/// `x mod 2^k = x & (2^k - 1)`), not a 64-bit division.
 #[derive(Clone, Copy, Debug)]
 struct Permutation {
     len: u32,
     mask: u32,
-    power_of_two: bool,
 }
 
 impl Permutation {
@@ -273,7 +272,6 @@ impl Permutation {
         Permutation {
             len,
             mask: permutation_mask(len),
-            power_of_two: len.is_power_of_two(),
         }
     }
 
@@ -287,7 +285,7 @@ impl Permutation {
             }
         }
         let sum = i as u64 + p as u64;
-        if self.power_of_two {
+        if w == len - 1 {
             (sum & w as u64) as u32
         } else {
             (sum % len as u64) as u32
@@ -353,8 +351,7 @@ pub fn cmj_2d(s: u32, n_samples: u32, pattern: u32) -> Vec2 {
 /// the loops that draw many samples of one count. Gives [`cmj_2d`]'s numbers bit for bit.
 #[derive(Clone, Copy, Debug)]
 pub struct Cmj {
-    /// `s % m` and `s / m` as a mask and a shift when `m` is a power of two.
-    m: u32,
+    /// `s / m` as a shift (and `s % m` as `x.mask`) when `m = x.len` is a power of two.
     m_shift: Option<u32>,
     all: Permutation,
     x: Permutation,
@@ -371,7 +368,6 @@ impl Cmj {
         let m = ((n_samples as f64).sqrt() as u32).max(1);
         let n = n_samples.div_ceil(m);
         Cmj {
-            m,
             m_shift: m.is_power_of_two().then(|| m.trailing_zeros()),
             all: Permutation::new(n_samples),
             x: Permutation::new(m),
@@ -387,8 +383,8 @@ impl Cmj {
     pub fn sample(&self, s: u32, pattern: u32) -> Vec2 {
         let s = self.all.apply(s, pattern.wrapping_mul(0x5163_3e2d));
         let (column, row) = match self.m_shift {
-            Some(k) => (s & (self.m - 1), s >> k),
-            None => (s % self.m, s / self.m),
+            Some(k) => (s & self.x.mask, s >> k),
+            None => (s % self.x.len, s / self.x.len),
         };
         let sx = self.x.apply(column, pattern.wrapping_mul(0x68bc_21eb));
         let sy = self.y.apply(row, pattern.wrapping_mul(0x02e5_be93));
