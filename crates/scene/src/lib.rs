@@ -12,6 +12,7 @@
 //! on any input.
 
 mod build;
+mod dicts;
 mod docs;
 pub mod error;
 mod image_io;
@@ -21,6 +22,7 @@ mod parse;
 mod schema;
 pub mod spec;
 
+pub use dicts::fuzz_dictionaries;
 pub use docs::{scene_format_markdown, write_scene_format_doc};
 pub use error::{SceneError, SceneErrors};
 pub use mesh_io::{MeshFormat, parse_mesh};

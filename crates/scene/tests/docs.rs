@@ -47,56 +47,43 @@ fn doc_covers_every_field() {
     }
 }
 
-/// Every property name and string enum value anywhere in a JSON Schema.
-fn schema_words(node: &serde_json::Value, keys: &mut Vec<String>, enums: &mut Vec<String>) {
-    match node {
-        serde_json::Value::Object(map) => {
-            if let Some(serde_json::Value::Object(props)) = map.get("properties") {
-                keys.extend(props.keys().cloned());
-            }
-            for tag in ["enum", "const"] {
-                let values = match map.get(tag) {
-                    Some(serde_json::Value::Array(values)) => values.clone(),
-                    Some(value) => vec![value.clone()],
-                    None => vec![],
-                };
-                enums.extend(values.iter().filter_map(|v| v.as_str().map(str::to_string)));
-            }
-            map.values().for_each(|v| schema_words(v, keys, enums));
-        }
-        serde_json::Value::Array(items) => items.iter().for_each(|v| schema_words(v, keys, enums)),
-        _ => {}
-    }
-}
-
 /// The fuzz targets' dictionaries (fuzz/dicts/, docs/reliability.md#fuzzing) are generated
 /// from the schema; a key or enum value added to the format must reach them, or the fuzzers
-/// stop exercising it.
+/// stop exercising it. Regenerate with `KATOPTRA_BLESS=1 cargo test -p katoptra-scene`.
 #[test]
-fn fuzz_dictionaries_cover_every_key_and_enum_value() {
-    let dicts = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/dicts");
-    let read = |name: &str| std::fs::read_to_string(dicts.join(name)).unwrap_or_default();
-    let (scene, overrides) = (read("scene.dict"), read("overrides.dict"));
-    let (mut keys, mut enums) = (Vec::new(), Vec::new());
-    schema_words(&katoptra_scene::json_schema(), &mut keys, &mut enums);
-    assert!(keys.len() > 50 && enums.len() > 20, "{keys:?} {enums:?}");
-    let mut missing = Vec::new();
-    for k in &keys {
-        if !scene.contains(&format!("=\"\\\"{k}\\\":\"")) {
-            missing.push(format!("scene.dict: key {k:?}"));
-        }
+fn fuzz_dictionaries_are_current() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/dicts");
+    let dicts = katoptra_scene::fuzz_dictionaries();
+    let text = |name: &str| &dicts.iter().find(|(n, _)| *n == name).unwrap().1;
+    // The generator reaches nested keys, enum values of nested objects and dotted paths
+    // through `$ref`s (an empty walk must not bless empty files).
+    for (name, token) in [
+        ("scene.dict", r#""\"apex_angle_deg\":""#),
+        ("scene.dict", r#""\"line_width\":""#),
+        ("scene.dict", r#""\"hyperboloid\"""#),
+        ("scene.dict", r#""mirror.mesh.flip_normals=""#),
+        ("overrides.dict", r#""camera.stop.f_number=""#),
+        ("overrides.dict", r#""world.environment.line_width=""#),
+        ("overrides.dict", r#""hyperboloid""#),
+        ("mesh.dict", r#""facet normal ""#),
+    ] {
+        assert!(text(name).contains(token), "{name} lacks {token}");
     }
-    for e in &enums {
-        if !scene.contains(&format!("=\"\\\"{e}\\\"\"")) {
-            missing.push(format!("scene.dict: value {e:?}"));
+    if std::env::var_os("KATOPTRA_BLESS").is_some_and(|v| v == "1") {
+        for (name, contents) in &dicts {
+            std::fs::write(dir.join(name), contents).unwrap();
         }
-        if !overrides.contains(&format!("=\"{e}\"")) {
-            missing.push(format!("overrides.dict: value {e:?}"));
-        }
+        return;
     }
+    let stale: Vec<&str> = dicts
+        .iter()
+        .filter(|(name, contents)| {
+            std::fs::read_to_string(dir.join(name)).ok().as_ref() != Some(contents)
+        })
+        .map(|(name, _)| *name)
+        .collect();
     assert!(
-        missing.is_empty(),
-        "the fuzz dictionaries are stale (regenerate: `katoptra schema | python3 \
-         fuzz/dicts/generate.py fuzz/dicts`): {missing:?}"
+        stale.is_empty(),
+        "fuzz/dicts/{stale:?} are stale; regenerate them with `KATOPTRA_BLESS=1 cargo test -p katoptra-scene`"
     );
 }
