@@ -535,7 +535,7 @@ pub fn viewpoint_lines(rig: &Rig, probe: &Probe, bundle: Bundle) -> Vec<Weighted
     let pixels = viewpoint_grid_pixels(sensor.width_px, sensor.height_px, probe.viewpoint_grid);
     let mut lines = Vec::new();
     for pixel in pixels {
-        let image_azimuth = sensor.image_azimuth(pixel);
+        let image_offset_mm = sensor.image_offset_mm(pixel);
         let samples: Vec<Vec2> = match bundle {
             Bundle::Chief => vec![Vec2::zeros()],
             Bundle::Pupil => (0..probe.pupil_samples)
@@ -543,7 +543,7 @@ pub fn viewpoint_lines(rig: &Rig, probe: &Probe, bundle: Bundle) -> Vec<Weighted
                 .collect(),
         };
         for q in samples {
-            let s = trace_pupil_sample(rig, pixel, q, image_azimuth);
+            let s = trace_pupil_sample(rig, pixel, q, image_offset_mm);
             if s.fate == Fate::Direct && s.throughput > 0.0 {
                 let weight = match bundle {
                     Bundle::Chief => 1.0,

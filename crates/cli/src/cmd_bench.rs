@@ -92,35 +92,58 @@ fn process_cpu_seconds() -> Option<f64> {
     Some(ns as f64 * 1e-9)
 }
 
-fn time_reps<T>(reps: u32, mut f: impl FnMut() -> T) -> (Timing, T) {
-    let mut secs = Vec::new();
-    let mut cpus = Vec::new();
-    let mut last = None;
+/// Runs `f` `reps` times in each pool and times every run. The pools take turns run by run
+/// (1 thread, all threads, 1 thread, ...), so that the machine's drift over a case
+/// (docs/performance.md, "The machine") falls on every thread count alike and the thread
+/// scaling compares runs made seconds apart, not a whole case apart. Returns each pool's
+/// thread count, timing and last result.
+fn time_pools<T>(
+    reps: u32,
+    pools: &[(usize, rayon::ThreadPool)],
+    f: impl Fn() -> T + Sync,
+) -> Vec<(usize, Timing, T)>
+where
+    T: Send,
+{
+    let mut runs: Vec<Vec<(f64, Option<f64>)>> = vec![Vec::new(); pools.len()];
+    let mut last: Vec<Option<T>> = pools.iter().map(|_| None).collect();
     for _ in 0..reps.max(1) {
-        let c0 = process_cpu_seconds();
-        let t0 = Instant::now();
-        let out = f();
-        let wall = t0.elapsed().as_secs_f64();
-        let cpu = process_cpu_seconds().zip(c0).map(|(b, a)| b - a);
-        secs.push(wall);
-        cpus.push((wall, cpu));
-        last = Some(out);
+        for (i, (_, pool)) in pools.iter().enumerate() {
+            let c0 = process_cpu_seconds();
+            let t0 = Instant::now();
+            let out = pool.install(&f);
+            let wall = t0.elapsed().as_secs_f64();
+            let cpu = process_cpu_seconds().zip(c0).map(|(b, a)| b - a);
+            runs[i].push((wall, cpu));
+            last[i] = Some(out);
+        }
     }
-    cpus.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let cpu = cpus[cpus.len() / 2].1;
-    secs.sort_by(f64::total_cmp);
-    let median = if secs.len() % 2 == 1 {
-        secs[secs.len() / 2]
-    } else {
-        0.5 * (secs[secs.len() / 2 - 1] + secs[secs.len() / 2])
-    };
-    let t = Timing {
-        median,
-        min: secs[0],
-        max: secs[secs.len() - 1],
-        cpu,
-    };
-    (t, last.expect("at least one repetition"))
+    pools
+        .iter()
+        .zip(runs)
+        .zip(last)
+        .filter_map(|(((n, _), run), out)| Some((*n, Timing::of(run), out?)))
+        .collect()
+}
+
+impl Timing {
+    /// The median, fastest and slowest wall clock of the repetitions, and the CPU time of the
+    /// median one.
+    fn of(mut run: Vec<(f64, Option<f64>)>) -> Timing {
+        run.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let k = run.len() / 2;
+        let median = if run.len() % 2 == 1 {
+            run[k].0
+        } else {
+            0.5 * (run[k - 1].0 + run[k].0)
+        };
+        Timing {
+            median,
+            min: run[0].0,
+            max: run[run.len() - 1].0,
+            cpu: run[k].1,
+        }
+    }
 }
 
 fn pool(threads: usize) -> Result<rayon::ThreadPool, Failure> {
@@ -264,18 +287,15 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     };
     if wanted("trace_analytic") {
         let rig = wl::peer_rig();
-        for (n, p) in &pools {
-            let (t, s) = p.install(|| {
-                time_reps(args.reps, || {
-                    wl::trace_bundle(&rig, &bundle, wl::Kernel::Packet)
-                })
-            });
+        for (n, t, s) in time_pools(args.reps, &pools, || {
+            wl::trace_bundle(&rig, &bundle, wl::Kernel::Packet)
+        }) {
             emit(
                 result(
                     "trace_analytic",
                     "rays",
                     s.rays,
-                    *n,
+                    n,
                     &t,
                     bundle_work("analytic cone"),
                     json!({ "kernel": format!("packet: {}", katoptra_optics::packet::kernel_isa()), "summary": summary_json(&s) }),
@@ -286,18 +306,15 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     }
     if args.scalar {
         let rig = wl::peer_rig();
-        for (n, p) in &pools {
-            let (t, s) = p.install(|| {
-                time_reps(args.reps, || {
-                    wl::trace_bundle(&rig, &bundle, wl::Kernel::Scalar)
-                })
-            });
+        for (n, t, s) in time_pools(args.reps, &pools, || {
+            wl::trace_bundle(&rig, &bundle, wl::Kernel::Scalar)
+        }) {
             emit(
                 result(
                     "trace_analytic_scalar",
                     "rays",
                     s.rays,
-                    *n,
+                    n,
                     &t,
                     bundle_work("analytic cone, general one-ray path (forward_fate)"),
                     json!({ "kernel": "scalar: forward_fate per ray", "summary": summary_json(&s) }),
@@ -338,12 +355,9 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             }
             _ => (0, 0),
         };
-        for (n, p) in &pools {
-            let (t, s) = p.install(|| {
-                time_reps(args.reps, || {
-                    wl::trace_bundle(&rig, &bundle, wl::Kernel::Packet)
-                })
-            });
+        for (n, t, s) in time_pools(args.reps, &pools, || {
+            wl::trace_bundle(&rig, &bundle, wl::Kernel::Packet)
+        }) {
             let mut work = bundle_work(&format!(
                 "mesh cone {az} x {h} segments ({triangles} triangles, interpolated normals)"
             ));
@@ -353,7 +367,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
                     "trace_mesh",
                     "rays",
                     s.rays,
-                    *n,
+                    n,
                     &t,
                     work,
                     json!({
@@ -391,19 +405,16 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             FIG3_SPOT_OVERRIDES.join(", ")
         );
         if wanted("spot") {
-            for (n, p) in &pools {
-                let (t, trace) = p.install(|| {
-                    time_reps(args.reps, || {
-                        trace_spot(&scene.rig, &point, SPOT_RAYS, SEED)
-                    })
-                });
+            for (n, t, trace) in time_pools(args.reps, &pools, || {
+                trace_spot(&scene.rig, &point, SPOT_RAYS, SEED)
+            }) {
                 let accepted = trace.hits.len() as u64;
                 emit(
                     result(
                         "spot",
                         "rays",
                         accepted,
-                        *n,
+                        n,
                         &t,
                         json!({
                             "scene": scene_desc,
@@ -426,18 +437,15 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             }
         }
         if wanted("footprint") {
-            for (n, p) in &pools {
-                let (t, trace) = p.install(|| {
-                    time_reps(args.reps, || {
-                        trace_footprint(&scene.rig, pixel, FOOTPRINT_RAYS, SEED)
-                    })
-                });
+            for (n, t, trace) in time_pools(args.reps, &pools, || {
+                trace_footprint(&scene.rig, pixel, FOOTPRINT_RAYS, SEED)
+            }) {
                 emit(
                     result(
                         "footprint",
                         "rays",
                         trace.rays_traced,
-                        *n,
+                        n,
                         &t,
                         json!({
                             "scene": scene_desc,
@@ -477,18 +485,15 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             window: PixelWindow::full(&rig.camera.sensor),
         };
         let samples = render_px as u64 * render_px as u64 * render_spp as u64;
-        for (n, p) in &pools {
-            let (t, film) = p.install(|| {
-                time_reps(args.reps, || {
-                    katoptra_estimate::render(&rig, &scene.world, &settings, &|_| {})
-                })
-            });
+        for (n, t, film) in time_pools(args.reps, &pools, || {
+            katoptra_estimate::render(&rig, &scene.world, &settings, &|_| {})
+        }) {
             emit(
                 result(
                     "render",
                     "samples",
                     film.samples(),
-                    *n,
+                    n,
                     &t,
                     json!({
                         "scene": "scenes/lin-bajcsy-2001-fig3.json (default world: graticule and colour stripes)",

@@ -22,6 +22,20 @@ pub struct FootprintSample {
     pub throughput: f64,
 }
 
+impl FootprintSample {
+    /// A sample without a ray (an axial unit ray at the origin, throughput 0): what a
+    /// rejected sample carries besides its fate, and what a slot holds until its ray is
+    /// traced.
+    const NO_RAY: FootprintSample = FootprintSample {
+        fate: Fate::Missed,
+        world_ray: Ray {
+            origin: katoptra_optics::Vec3::new(0.0, 0.0, 0.0),
+            dir: katoptra_optics::Vec3::new(0.0, 0.0, 1.0),
+        },
+        throughput: 0.0,
+    };
+}
+
 #[derive(Clone, Debug)]
 pub struct FootprintTrace {
     pub pixel: Vec2,
@@ -32,18 +46,19 @@ pub struct FootprintTrace {
     pub samples: Vec<FootprintSample>,
 }
 
-/// Traces one backward ray for a stop sample `stop_unit` in the unit disk.
+/// Traces one backward ray for a stop sample `stop_unit` in the unit disk; the pixel's
+/// image offset `image_offset_mm` (`Sensor::image_offset_mm`) decides direct or ghost.
 #[inline]
 pub fn trace_pupil_sample(
     rig: &Rig,
     pixel: Vec2,
     stop_unit: Vec2,
-    image_azimuth: f64,
+    image_offset_mm: Vec2,
 ) -> FootprintSample {
     match rig.camera.pupil_ray(pixel, stop_unit) {
         Ok(ray) => {
             let end = backward_path(rig, ray);
-            let fate = end.fate(image_azimuth);
+            let fate = end.fate(image_offset_mm);
             match end {
                 BackwardEnd::Escaped {
                     ray, throughput, ..
@@ -61,8 +76,7 @@ pub fn trace_pupil_sample(
         }
         Err(reject) => FootprintSample {
             fate: camera_reject_fate(reject),
-            world_ray: Ray::new(katoptra_optics::Vec3::zeros(), katoptra_optics::Vec3::z()),
-            throughput: 0.0,
+            ..FootprintSample::NO_RAY
         },
     }
 }
@@ -70,29 +84,30 @@ pub fn trace_pupil_sample(
 /// Traces `rays` backward rays from a (fractional) pixel position, uniform over the pupil.
 pub fn trace_footprint(rig: &Rig, pixel: Vec2, rays: u64, seed: u64) -> FootprintTrace {
     let image_azimuth = rig.camera.sensor.image_azimuth(pixel);
-    let n_chunks = rays.div_ceil(CHUNK_RAYS);
-    let chunks: Vec<(FateCounts, Vec<FootprintSample>)> = (0..n_chunks)
-        .into_par_iter()
-        .map(|chunk| {
-            let mut rng = chunk_rng(seed, Stream::Footprint, chunk);
-            let start = chunk * CHUNK_RAYS;
-            let end = (start + CHUNK_RAYS).min(rays);
+    let image_offset_mm = rig.camera.sensor.image_offset_mm(pixel);
+    // The chunks write their samples in place, into a vector filled in parallel: gathering
+    // per-chunk vectors afterwards copied every sample (and faulted the result's pages in)
+    // on one thread, which limited the thread scaling (docs/performance.md). Every
+    // placeholder is overwritten below.
+    let mut samples = Vec::new();
+    rayon::iter::repeat_n(FootprintSample::NO_RAY, rays as usize).collect_into_vec(&mut samples);
+    let chunk_counts: Vec<FateCounts> = samples
+        .par_chunks_mut(CHUNK_RAYS as usize)
+        .enumerate()
+        .map(|(chunk, out)| {
+            let mut rng = chunk_rng(seed, Stream::Footprint, chunk as u64);
             let mut counts = FateCounts::default();
-            let mut samples = Vec::with_capacity((end - start) as usize);
-            for _ in start..end {
+            for slot in out {
                 let q = concentric_disk(Vec2::new(rng.random::<f64>(), rng.random::<f64>()));
-                let s = trace_pupil_sample(rig, pixel, q, image_azimuth);
-                counts.add(s.fate, s.throughput);
-                samples.push(s);
+                *slot = trace_pupil_sample(rig, pixel, q, image_offset_mm);
+                counts.add(slot.fate, slot.throughput);
             }
-            (counts, samples)
+            counts
         })
         .collect();
     let mut counts = FateCounts::default();
-    let mut samples = Vec::with_capacity(rays as usize);
-    for (c, s) in chunks {
-        counts.merge(&c);
-        samples.extend(s);
+    for c in &chunk_counts {
+        counts.merge(c);
     }
     FootprintTrace {
         pixel,

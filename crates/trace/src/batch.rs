@@ -161,9 +161,10 @@ impl<'a> ForwardBatch<'a> {
                         lens_point_mm: Vec2::new(out.lens_x[i], out.lens_y[i]),
                     };
                     if out.reflected[i] == 1 {
-                        let azimuth = out.mirror_y[i].atan2(out.mirror_x[i]);
-                        let fate =
-                            Fate::reflected(azimuth, rig.camera.sensor.image_azimuth(hit.pixel));
+                        let fate = Fate::reflected(
+                            Vec2::new(out.mirror_x[i], out.mirror_y[i]),
+                            rig.camera.sensor.image_offset_mm(hit.pixel),
+                        );
                         (fate, Some(hit), 1.0 * rig.mirror.reflectance)
                     } else {
                         (Fate::Unreflected, Some(hit), 1.0)

@@ -217,8 +217,7 @@ pub fn trace_range_scalar(
 
 /// Traces rays `range` of the bundle through the vectorised chain
 /// (`katoptra_optics::packet`), rays it hands back through the general path. The landed
-/// rays are split into direct and ghost by the sign of the dot product of the mirror
-/// point's and the image offset's azimuth vectors (`Fate::reflected` without the trig).
+/// rays are split into direct and ghost by `Fate::reflected`, as in the general path.
 pub fn trace_range_packet(
     rig: &Rig,
     chain: &ConeChain,
@@ -229,7 +228,7 @@ pub fn trace_range_packet(
     let rays = bundle.slices_in(range.clone());
     chain.forward(rays, out);
     let n = rays.len();
-    let c = rig.camera.sensor.principal_point_px;
+    let sensor = &rig.camera.sensor;
     let mut s = ChainSummary {
         rays: n as u64,
         ..ChainSummary::default()
@@ -242,9 +241,9 @@ pub fn trace_range_packet(
             s.sum_px += px;
             s.sum_py += py;
             if out.reflected[i] == 1 {
-                // Image offset of the pixel: (x - c_x, y - c_y) times positive pitches.
-                let dot = out.mirror_x[i] * (px - c.x) + out.mirror_y[i] * (py - c.y);
-                if dot >= 0.0 {
+                let mirror_xy = Vec2::new(out.mirror_x[i], out.mirror_y[i]);
+                let image_offset_mm = sensor.image_offset_mm(Vec2::new(px, py));
+                if Fate::reflected(mirror_xy, image_offset_mm) == Fate::Direct {
                     s.direct += 1;
                 } else {
                     s.ghost += 1;

@@ -5,7 +5,7 @@
 
 use crate::fate::{BlockReason, Fate};
 use katoptra_optics::math::reflect;
-use katoptra_optics::{Ray, Rig, SceneHit, SensorHit, SurfaceSide};
+use katoptra_optics::{Ray, Rig, SceneHit, SensorHit, SurfaceSide, Vec2};
 
 /// Reflections after which a path is abandoned (counted as missed). Convex mirrors reflect
 /// a ray at most once; the bound only matters for concave or meshed surfaces.
@@ -19,7 +19,8 @@ pub enum ForwardEnd {
     AtCamera {
         ray: Ray,
         reflections: u32,
-        last_mirror_azimuth: f64,
+        /// System-frame x and y of the last mirror point (its offset from the axis).
+        last_mirror_xy: Vec2,
         throughput: f64,
     },
     Blocked(BlockReason),
@@ -33,7 +34,7 @@ pub fn forward_path(rig: &Rig, mut ray: Ray) -> ForwardEnd {
     let lens_z = rig.camera.lens_z_system;
     let mut throughput = 1.0;
     let mut reflections = 0;
-    let mut last_mirror_azimuth = 0.0;
+    let mut last_mirror_xy = Vec2::zeros();
     loop {
         let t_lens = if ray.dir.z < 0.0 && ray.origin.z > lens_z {
             (lens_z - ray.origin.z) / ray.dir.z
@@ -46,7 +47,7 @@ pub fn forward_path(rig: &Rig, mut ray: Ray) -> ForwardEnd {
                     ForwardEnd::AtCamera {
                         ray,
                         reflections,
-                        last_mirror_azimuth,
+                        last_mirror_xy,
                         throughput,
                     }
                 } else {
@@ -63,7 +64,7 @@ pub fn forward_path(rig: &Rig, mut ray: Ray) -> ForwardEnd {
                     }
                     reflections += 1;
                     throughput *= rig.mirror.reflectance;
-                    last_mirror_azimuth = hit.point.y.atan2(hit.point.x);
+                    last_mirror_xy = hit.point.xy();
                     ray = Ray::new(hit.point, reflect(&ray.dir, &hit.normal));
                 }
                 SurfaceSide::Back => return ForwardEnd::Blocked(BlockReason::MirrorBack),
@@ -81,17 +82,14 @@ pub fn forward_fate(rig: &Rig, ray: Ray) -> (Fate, Option<SensorHit>, f64) {
         ForwardEnd::AtCamera {
             ray,
             reflections,
-            last_mirror_azimuth,
+            last_mirror_xy,
             throughput,
         } => match rig.camera.accept(&ray) {
             Ok(hit) => {
                 let fate = if reflections == 0 {
                     Fate::Unreflected
                 } else {
-                    Fate::reflected(
-                        last_mirror_azimuth,
-                        rig.camera.sensor.image_azimuth(hit.pixel),
-                    )
+                    Fate::reflected(last_mirror_xy, rig.camera.sensor.image_offset_mm(hit.pixel))
                 };
                 (fate, Some(hit), throughput)
             }
@@ -119,7 +117,8 @@ pub enum BackwardEnd {
     Escaped {
         ray: Ray,
         reflections: u32,
-        last_mirror_azimuth: f64,
+        /// System-frame x and y of the last mirror point (its offset from the axis).
+        last_mirror_xy: Vec2,
         throughput: f64,
     },
     Blocked(BlockReason),
@@ -132,14 +131,14 @@ pub enum BackwardEnd {
 pub fn backward_path(rig: &Rig, mut ray: Ray) -> BackwardEnd {
     let mut throughput = 1.0;
     let mut reflections = 0;
-    let mut last_mirror_azimuth = 0.0;
+    let mut last_mirror_xy = Vec2::zeros();
     loop {
         match rig.nearest_hit(&ray, f64::INFINITY) {
             None => {
                 return BackwardEnd::Escaped {
                     ray,
                     reflections,
-                    last_mirror_azimuth,
+                    last_mirror_xy,
                     throughput,
                 };
             }
@@ -153,7 +152,7 @@ pub fn backward_path(rig: &Rig, mut ray: Ray) -> BackwardEnd {
                     }
                     reflections += 1;
                     throughput *= rig.mirror.reflectance;
-                    last_mirror_azimuth = hit.point.y.atan2(hit.point.x);
+                    last_mirror_xy = hit.point.xy();
                     ray = Ray::new(hit.point, reflect(&ray.dir, &hit.normal));
                 }
                 SurfaceSide::Back => return BackwardEnd::Blocked(BlockReason::MirrorBack),
@@ -164,15 +163,15 @@ pub fn backward_path(rig: &Rig, mut ray: Ray) -> BackwardEnd {
 }
 
 impl BackwardEnd {
-    /// The fate of the path for a sensor point with image azimuth `image_azimuth` (radians).
+    /// The fate of the path for a sensor point with image offset `image_offset_mm`
+    /// (`Sensor::image_offset_mm`; only its direction matters).
     #[inline]
-    pub fn fate(&self, image_azimuth: f64) -> Fate {
+    pub fn fate(&self, image_offset_mm: Vec2) -> Fate {
         match *self {
             BackwardEnd::Escaped { reflections: 0, .. } => Fate::Unreflected,
-            BackwardEnd::Escaped {
-                last_mirror_azimuth,
-                ..
-            } => Fate::reflected(last_mirror_azimuth, image_azimuth),
+            BackwardEnd::Escaped { last_mirror_xy, .. } => {
+                Fate::reflected(last_mirror_xy, image_offset_mm)
+            }
             BackwardEnd::Blocked(reason) => Fate::Blocked(reason),
             BackwardEnd::Missed => Fate::Missed,
         }

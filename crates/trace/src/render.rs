@@ -192,8 +192,7 @@ pub fn trace_render_sample(rig: &Rig, world: &World, pixel: Vec2, stop_unit: Vec
         BackwardEnd::Escaped {
             ray, throughput, ..
         } => {
-            let image_azimuth = rig.camera.sensor.image_azimuth(pixel);
-            let class = end.fate(image_azimuth).class();
+            let class = end.fate(rig.camera.sensor.image_offset_mm(pixel)).class();
             let seen = world.trace(&ray).radiance;
             let norm = ray.dir.norm();
             RenderSample {
@@ -207,7 +206,7 @@ pub fn trace_render_sample(rig: &Rig, world: &World, pixel: Vec2, stop_unit: Vec
             }
         }
         other => RenderSample {
-            class: other.fate(0.0).class(),
+            class: other.fate(Vec2::zeros()).class(),
             ..RenderSample::NOTHING
         },
     }

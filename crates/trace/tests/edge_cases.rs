@@ -378,7 +378,7 @@ fn mesh_with_flipped_normals_absorbs_on_its_back() {
     let ray = flipped.camera.chief_ray(p).unwrap();
     let end = katoptra_trace::path::backward_path(&flipped, ray);
     assert_eq!(
-        end.fate(flipped.camera.sensor.image_azimuth(p)),
+        end.fate(flipped.camera.sensor.image_offset_mm(p)),
         Fate::Blocked(BlockReason::MirrorBack)
     );
 }

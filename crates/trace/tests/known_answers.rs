@@ -164,11 +164,12 @@ fn offset_pupil_rays_pass_through_the_circle_of_virtual_viewpoints() {
             if let BackwardEnd::Escaped {
                 ray: out,
                 reflections: 1,
-                last_mirror_azimuth,
+                last_mirror_xy,
                 ..
             } = backward_path(&rig, ray)
             {
-                let v = reflect_in_tangent_plane(ray.origin, last_mirror_azimuth);
+                let v =
+                    reflect_in_tangent_plane(ray.origin, last_mirror_xy.y.atan2(last_mirror_xy.x));
                 if q == Vec2::zeros() {
                     let r = (v.x * v.x + v.y * v.y).sqrt();
                     assert!(
