@@ -42,9 +42,9 @@ fn check_rays(scene: &LoadedScene) {
     let c = sensor.principal_point_px;
     let corner = Vec2::new(sensor.width_px as f64 - 1.0, 0.0);
     for pixel in [c, corner, Vec2::new(0.0, 0.0)] {
-        let azimuth = sensor.image_azimuth(pixel);
+        let offset = sensor.image_offset_mm(pixel);
         for stop in [Vec2::zeros(), Vec2::new(0.7, -0.3), Vec2::new(0.0, 1.0)] {
-            let s = katoptra_trace::backward::trace_pupil_sample(rig, pixel, stop, azimuth);
+            let s = katoptra_trace::backward::trace_pupil_sample(rig, pixel, stop, offset);
             if s.throughput > 0.0 {
                 let d = s.world_ray.dir;
                 assert!(
