@@ -1,14 +1,21 @@
-//! Shared by the fuzz targets: where scene files resolve their relative paths, and the
-//! checks every loaded scene must pass.
+//! The fuzz targets' bodies (docs/reliability.md#fuzzing), one function per target, with
+//! the checks every outcome must pass. Each target in this folder calls its function on
+//! libFuzzer's input; the workspace's `tests/tests/fuzz_inputs.rs` includes this file too
+//! and replays the committed seed inputs through the same functions, so `cargo test`
+//! compiles them (the fuzz crate is outside the workspace) and keeps the seeds passing.
 
-use katoptra_optics::{Vec2, Vec3};
-use katoptra_scene::{LoadedScene, SceneErrors};
+use katoptra_optics::mirror::{MeshMirror, MeshNormals};
+use katoptra_optics::{Ray, Vec2, Vec3};
+use katoptra_scene::{LoadedScene, MeshFormat, SceneErrors, parse_mesh};
 use std::path::PathBuf;
 
 /// Relative mesh and texture paths in fuzzed scenes resolve against the scene crate's test
 /// fixtures (an empty OBJ, an OBJ with a NaN vertex, a truncated STL, ...).
 pub fn fixtures() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../crates/scene/tests/fixtures"))
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../crates/scene/tests/fixtures"
+    ))
 }
 
 /// What every outcome of a scene load must satisfy: an error names at least one problem,
@@ -23,12 +30,13 @@ pub fn check_outcome(result: Result<LoadedScene, SceneErrors>) {
             }
         }
         Ok(scene) => {
-            let again = katoptra_scene::load_scene_str(
-                &scene.spec_json().to_string(),
-                &fixtures(),
-                &[],
+            let again =
+                katoptra_scene::load_scene_str(&scene.spec_json().to_string(), &fixtures(), &[]);
+            assert!(
+                again.is_ok(),
+                "the resolved scene does not reload: {:?}",
+                again.err()
             );
-            assert!(again.is_ok(), "the resolved scene does not reload: {:?}", again.err());
             check_rays(&scene);
         }
     }
@@ -56,13 +64,119 @@ fn check_rays(scene: &LoadedScene) {
         }
     }
     let lens_z = rig.camera.lens_z_system;
-    for p in [Vec3::new(1000.0, 0.0, 100.0), Vec3::new(-300.0, 200.0, -50.0)] {
+    for p in [
+        Vec3::new(1000.0, 0.0, 100.0),
+        Vec3::new(-300.0, 200.0, -50.0),
+    ] {
         let target = Vec3::new(0.0, 0.0, lens_z);
-        let ray = katoptra_optics::Ray::new(p, target - p);
+        let ray = Ray::new(p, target - p);
         let (_fate, hit, throughput) = katoptra_trace::path::forward_fate(rig, ray);
         if let Some(hit) = hit {
             assert!(hit.pixel.iter().all(|x| x.is_finite()), "{hit:?}");
         }
         assert!(throughput.is_finite());
     }
+}
+
+/// Target (a): scene parsing plus validation on arbitrary bytes. The input is the scene
+/// text; after a NUL byte, `--set` overrides follow, one per line. Every input must give
+/// either a scene that reloads and traces, or an error listing problems; nothing panics.
+pub fn scene(data: &[u8]) {
+    let (scene, overrides) = match data.iter().position(|&b| b == 0) {
+        Some(i) => (&data[..i], &data[i + 1..]),
+        None => (data, &[][..]),
+    };
+    let Ok(text) = std::str::from_utf8(scene) else {
+        return;
+    };
+    let overrides: Vec<String> = String::from_utf8_lossy(overrides)
+        .lines()
+        .map(str::to_string)
+        .collect();
+    check_outcome(katoptra_scene::load_scene_str(
+        text,
+        &fixtures(),
+        &overrides,
+    ));
+}
+
+/// Target (b): OBJ and STL mesh loading. The first byte picks the format (even: OBJ, odd:
+/// STL) and the mesh options (bit 1: flat normals, bit 2: flipped); the rest is the file's
+/// bytes. They go through the scene crate's mesh parser (`parse_mesh`, what
+/// `mirror.representation = "file"` reads), the mesh mirror's construction (validation,
+/// degenerate triangles, normals, parry3d's BVH) and a few ray casts: every input must give
+/// a mesh whose hits are finite, or an error with a message; nothing panics.
+pub fn mesh(data: &[u8]) {
+    let Some((&options, bytes)) = data.split_first() else {
+        return;
+    };
+    let format = if options & 1 == 0 {
+        MeshFormat::Obj
+    } else {
+        MeshFormat::Stl
+    };
+    let normals = if options & 2 == 0 {
+        MeshNormals::Interpolated
+    } else {
+        MeshNormals::Flat
+    };
+    let flip = options & 4 != 0;
+    let soup = match parse_mesh(bytes, format, "fuzz.mesh", 1.0) {
+        Ok(soup) => soup,
+        Err(message) => {
+            assert!(!message.is_empty());
+            return;
+        }
+    };
+    let mesh = match MeshMirror::new(soup, normals, flip) {
+        Ok(mesh) => mesh,
+        Err(e) => {
+            assert!(!e.to_string().is_empty());
+            return;
+        }
+    };
+    assert!(mesh.triangle_count() > 0);
+    // Rays toward the mesh's vertices (and the axis) from below and from a side.
+    let mut targets: Vec<Vec3> = mesh.vertices().iter().take(8).copied().collect();
+    targets.push(Vec3::zeros());
+    for target in targets {
+        for origin in [Vec3::new(0.0, 0.0, -100.0), Vec3::new(150.0, -40.0, 10.0)] {
+            let dir = target - origin;
+            if !(dir.norm() > 0.0 && dir.norm().is_finite()) {
+                continue;
+            }
+            let ray = Ray::new(origin, dir);
+            if let Some(hit) = mesh.intersect(&ray, f64::INFINITY) {
+                assert!(hit.t.is_finite() && hit.t > 0.0, "{hit:?}");
+                assert!(hit.point.iter().all(|x| x.is_finite()), "{hit:?}");
+                assert!(hit.normal.iter().all(|x| x.is_finite()), "{hit:?}");
+            }
+        }
+    }
+}
+
+/// The base scene of the `overrides` target: the prototype of the paper's Figure 3 with a
+/// world.
+const OVERRIDES_BASE: &str = include_str!("../../scenes/lin-bajcsy-2001-fig3-stripes.json");
+
+/// Target (c): `--set` parsing. Arbitrary override strings (one per line) applied to
+/// [`OVERRIDES_BASE`]. Every input must give either a scene that reloads and traces, or an
+/// error naming a problem; nothing panics.
+pub fn overrides(data: &[u8]) {
+    let text = String::from_utf8_lossy(data);
+    let overrides: Vec<String> = text.lines().map(str::to_string).collect();
+    // The bare override parser on the JSON value, then the whole load.
+    if let Ok(mut value) = serde_json::from_str::<serde_json::Value>(OVERRIDES_BASE)
+        && let Err(errors) = katoptra_scene::apply_overrides(&mut value, &overrides)
+    {
+        assert!(!errors.is_empty());
+        for e in &errors {
+            assert!(!e.message.is_empty(), "{e:?}");
+        }
+    }
+    check_outcome(katoptra_scene::load_scene_str(
+        OVERRIDES_BASE,
+        &fixtures(),
+        &overrides,
+    ));
 }
