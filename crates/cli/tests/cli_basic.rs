@@ -194,3 +194,71 @@ fn check_and_schema_print_json() {
     let schema = json(&katoptra(&["schema"]));
     assert!(schema["properties"]["camera"].is_object());
 }
+
+/// `bench --json` (issue #7 item 1): one object per case and thread count, each with its
+/// rate, thread count, seconds and work, all finite and positive. Small workloads; no
+/// timing is checked (timings live in benchmarks, docs/performance.md).
+#[test]
+fn bench_json_has_one_object_per_case_and_thread_count() {
+    let out = katoptra(&[
+        "bench",
+        "--json",
+        "--threads",
+        "2",
+        "--reps",
+        "1",
+        "--case",
+        "trace_analytic",
+        "--case",
+        "render",
+        "--bundle-rays",
+        "20000",
+        "--render-px",
+        "16",
+        "--render-spp",
+        "4",
+    ]);
+    let v = json(&out);
+    let cases = v["cases"].as_array().unwrap();
+    let got: Vec<(String, u64)> = cases
+        .iter()
+        .map(|c| {
+            (
+                c["case"].as_str().unwrap().to_string(),
+                c["threads"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    let want: Vec<(String, u64)> = [
+        ("trace_analytic", 1),
+        ("trace_analytic", 2),
+        ("render", 1),
+        ("render", 2),
+    ]
+    .iter()
+    .map(|(c, n)| (c.to_string(), *n))
+    .collect();
+    assert_eq!(got, want);
+    for c in cases {
+        let (rate, work) = match c["case"].as_str() {
+            Some("render") => (&c["samples_per_second"], c["work"]["samples"].as_u64()),
+            _ => (&c["rays_per_second"], c["work"]["rays"].as_u64()),
+        };
+        assert!(
+            rate.as_f64().is_some_and(|r| r.is_finite() && r > 0.0),
+            "{c}"
+        );
+        assert!(
+            c["seconds"]
+                .as_f64()
+                .is_some_and(|s| s.is_finite() && s > 0.0),
+            "{c}"
+        );
+        let expected = if c["case"] == "render" {
+            16 * 16 * 4
+        } else {
+            20_000
+        };
+        assert_eq!(work, Some(expected), "{c}");
+    }
+}
