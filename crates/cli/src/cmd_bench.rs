@@ -78,6 +78,27 @@ struct Timing {
     min: f64,
     max: f64,
     cpu: Option<f64>,
+    /// CPU time the hypervisor gave to others while the median run ran (all CPUs).
+    steal: Option<f64>,
+}
+
+/// One timed run: wall clock, the process's CPU time, the machine's steal time (s).
+#[derive(Clone, Copy)]
+struct Run {
+    wall: f64,
+    cpu: Option<f64>,
+    steal: Option<f64>,
+}
+
+/// Steal time (s) of all CPUs so far: the 8th field of `/proc/stat`'s `cpu` line, the time a
+/// virtual machine's CPUs were ready but the hypervisor ran something else (proc(5)), in
+/// USER_HZ ticks, which the kernel fixes at 100 per second for `/proc/stat`. `None` where
+/// there is no procfs or the field is missing.
+fn steal_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let cpu = stat.lines().next()?.strip_prefix("cpu ")?;
+    let ticks: u64 = cpu.split_whitespace().nth(7)?.parse().ok()?;
+    Some(ticks as f64 / 100.0)
 }
 
 /// CPU time (s) used so far by all threads of this process: the sum of the first field of
@@ -105,16 +126,17 @@ fn time_pools<T>(
 where
     T: Send,
 {
-    let mut runs: Vec<Vec<(f64, Option<f64>)>> = vec![Vec::new(); pools.len()];
+    let mut runs: Vec<Vec<Run>> = vec![Vec::new(); pools.len()];
     let mut last: Vec<Option<T>> = pools.iter().map(|_| None).collect();
     for _ in 0..reps.max(1) {
         for (i, (_, pool)) in pools.iter().enumerate() {
-            let c0 = process_cpu_seconds();
+            let (c0, s0) = (process_cpu_seconds(), steal_seconds());
             let t0 = Instant::now();
             let out = pool.install(&f);
             let wall = t0.elapsed().as_secs_f64();
             let cpu = process_cpu_seconds().zip(c0).map(|(b, a)| b - a);
-            runs[i].push((wall, cpu));
+            let steal = steal_seconds().zip(s0).map(|(b, a)| b - a);
+            runs[i].push(Run { wall, cpu, steal });
             last[i] = Some(out);
         }
     }
@@ -127,21 +149,22 @@ where
 }
 
 impl Timing {
-    /// The median, fastest and slowest wall clock of the repetitions, and the CPU time of the
-    /// median one.
-    fn of(mut run: Vec<(f64, Option<f64>)>) -> Timing {
-        run.sort_by(|a, b| a.0.total_cmp(&b.0));
+    /// The median, fastest and slowest wall clock of the repetitions, and the CPU and steal
+    /// times of the median one.
+    fn of(mut run: Vec<Run>) -> Timing {
+        run.sort_by(|a, b| a.wall.total_cmp(&b.wall));
         let k = run.len() / 2;
         let median = if run.len() % 2 == 1 {
-            run[k].0
+            run[k].wall
         } else {
-            0.5 * (run[k - 1].0 + run[k].0)
+            0.5 * (run[k - 1].wall + run[k].wall)
         };
         Timing {
             median,
-            min: run[0].0,
-            max: run[run.len() - 1].0,
-            cpu: run[k].1,
+            min: run[0].wall,
+            max: run[run.len() - 1].wall,
+            cpu: run[k].cpu,
+            steal: run[k].steal,
         }
     }
 }
@@ -185,6 +208,7 @@ fn result(
         "seconds_min": t.min,
         "seconds_max": t.max,
         "cpu_seconds": t.cpu,
+        "steal_seconds": t.steal,
         format!("{unit}_per_cpu_second"): t.cpu.map(|c| count as f64 / c),
         "work": work,
     });
@@ -250,13 +274,14 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
                 .and_then(Value::as_f64)
                 .unwrap_or(0.0);
             eprintln!(
-                "{:<16} {:>2} thr {:>9.3} M{unit:<10} {:>8.3} M per thread {:>8.3} M per CPU-s {:>7.3} s",
+                "{:<16} {:>2} thr {:>9.3} M{unit:<10} {:>8.3} M per thread {:>8.3} M per CPU-s {:>7.3} s {:>6.3} s stolen",
                 v["case"].as_str().unwrap_or(""),
                 v["threads"],
                 rate / 1e6,
                 rate / 1e6 / v["threads"].as_f64().unwrap_or(1.0),
                 per_cpu / 1e6,
-                v["seconds"].as_f64().unwrap_or(0.0)
+                v["seconds"].as_f64().unwrap_or(0.0),
+                v["steal_seconds"].as_f64().unwrap_or(0.0)
             );
         }
         results.push(v);

@@ -254,6 +254,12 @@ fn bench_json_has_one_object_per_case_and_thread_count() {
                 .is_some_and(|s| s.is_finite() && s > 0.0),
             "{c}"
         );
+        // The hypervisor's steal time during the median run (null without procfs).
+        let steal = &c["steal_seconds"];
+        assert!(
+            steal.is_null() || steal.as_f64().is_some_and(|s| s >= 0.0),
+            "{c}"
+        );
         let expected = if c["case"] == "render" {
             16 * 16 * 4
         } else {
