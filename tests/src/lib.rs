@@ -1,6 +1,16 @@
 //! Integration tests, and what they share with `cargo xtask`: the fingerprint of the inputs
 //! of the committed figures and validation report.
 
+use std::path::{Path, PathBuf};
+
+/// The repository's root (this crate lives in `tests/`).
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from(".."))
+}
+
 pub mod fingerprint {
     //! The committed `docs/validation.md` and `docs/figures/` are made by `cargo xtask figures`
     //! from the scenes and the code. Their fingerprint is the SHA-256 (FIPS 180-4, through the

@@ -3,14 +3,8 @@
 //! equal the fingerprint of the tree being tested.
 
 use katoptra_tests::fingerprint::{FINGERPRINT_FILE, fingerprint, inputs};
-use std::path::{Path, PathBuf};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from(".."))
-}
+use katoptra_tests::repo_root as root;
 
 #[test]
 fn committed_figures_match_the_scenes_and_code() {

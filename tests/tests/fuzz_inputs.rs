@@ -8,11 +8,8 @@
 #[path = "../../fuzz/fuzz_targets/common.rs"]
 mod common;
 
+use katoptra_tests::repo_root as root;
 use std::path::{Path, PathBuf};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
 
 /// The files of a folder, sorted (at least one).
 fn files(dir: &Path, ext: Option<&str>) -> Vec<PathBuf> {
