@@ -7,9 +7,11 @@
 //! the general one-ray path computes (`katoptra_trace::path::forward_fate` over
 //! `Mirror::intersect`, `Cone::intersect` and `Camera::accept`): the same operations in the
 //! same order, selects in place of branches. The rare rays whose answer depends on a
-//! round-off tolerance of the general path (within 1e-10 of the cone's tip, a hit more than
-//! 10 m away, which the general path refines, or a reflected ray that meets the mirror
-//! again) are marked [`ChainStatus::Fallback`] for the caller to trace the general way.
+//! round-off tolerance of the general path (within 1e-10 of the cone's tip, or a hit more
+//! than 10 m away, which the general path refines) are marked [`ChainStatus::Fallback`] for
+//! the caller to trace the general way. A reflected ray goes straight to the camera: the
+//! cone is convex toward it, so the general path does not test the mirror again either
+//! (`Mirror::reflects_at_most_once`, docs/physics.md#mirrors, "One reflection").
 
 use crate::camera::Camera;
 use crate::lanes::Lanes;
@@ -395,9 +397,9 @@ impl ConeChain {
         let dn = dx * h.nx + dy * h.ny + dz * h.nz;
         let s2 = splat(2.0) * dn;
         let (rx, ry, rz) = (dx - h.nx * s2, dy - h.ny * s2, dz - h.nz * s2);
-        // Second segment, after a front reflection: the mirror again, or the lens plane.
+        // Second segment, after a front reflection: the lens plane (the cone cannot be met
+        // again).
         let t_lens2 = self.t_lens(h.pz, rz);
-        let h2 = self.cone_hit([h.px, h.py, h.pz], [rx, ry, rz], t_lens2);
         let front = h.front;
         let cox = front.select(h.px, ox);
         let coy = front.select(h.py, oy);
@@ -460,12 +462,7 @@ impl ConeChain {
             .select(code(ChainStatus::PathMissed), cam);
         status = h.absorber.select(code(ChainStatus::MirrorAbsorber), status);
         status = h.back.select(code(ChainStatus::MirrorBack), status);
-        // The reflected ray meets the mirror again (round-off near the tip): absorbed by
-        // the back or a face as in the general path; a second reflection is left to it.
-        status = (front & h2.back).select(code(ChainStatus::MirrorBack), status);
-        status = (front & h2.absorber).select(code(ChainStatus::MirrorAbsorber), status);
-        let again = h2.front | h2.undecided;
-        status = (h.undecided | (front & again)).select(code(ChainStatus::Fallback), status);
+        status = h.undecided.select(code(ChainStatus::Fallback), status);
         (
             status,
             front,

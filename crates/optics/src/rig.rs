@@ -33,7 +33,26 @@ impl Rig {
     /// Nearest hit on the mirror or an occluder with `t` in `(T_EPSILON, t_max)`.
     #[inline]
     pub fn nearest_hit(&self, ray: &Ray, t_max: f64) -> Option<SceneHit> {
-        let mut best = self.mirror.intersect(ray, t_max).map(SceneHit::Mirror);
+        let best = self.mirror.intersect(ray, t_max).map(SceneHit::Mirror);
+        self.nearest_occluder_before(ray, t_max, best)
+    }
+
+    /// Nearest hit on an occluder with `t` in `(T_EPSILON, t_max)`: what a segment can meet
+    /// after a reflection off a mirror that reflects at most once
+    /// ([`Mirror::reflects_at_most_once`]).
+    #[inline]
+    pub fn nearest_occluder_hit(&self, ray: &Ray, t_max: f64) -> Option<SceneHit> {
+        self.nearest_occluder_before(ray, t_max, None)
+    }
+
+    /// `best`, or the nearest occluder hit before it (before `t_max` when `best` is `None`).
+    #[inline]
+    fn nearest_occluder_before(
+        &self,
+        ray: &Ray,
+        t_max: f64,
+        mut best: Option<SceneHit>,
+    ) -> Option<SceneHit> {
         let mut t_best = best.map_or(t_max, |h| h.t());
         for (index, occ) in self.occluders.iter().enumerate() {
             if let Some(t) = occ.intersect(ray, t_best) {

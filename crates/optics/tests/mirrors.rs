@@ -659,3 +659,89 @@ fn cone_tip_and_faces_absorb() {
     assert_eq!(hit.side, SurfaceSide::Absorber);
     assert!((hit.point.z - 40.0).abs() < 1e-12);
 }
+
+#[test]
+fn only_the_concave_ellipsoid_sends_a_reflected_ray_back_onto_itself() {
+    // docs/physics.md#mirrors, "One reflection": a surface convex toward the camera bounds a
+    // convex solid, and a front reflection leaves along its outward side, so no later point
+    // of the reflected ray lies on the surface. The tracer relies on it
+    // (`Mirror::reflects_at_most_once`); here random rays from all around each mirror are
+    // reflected and the reflected ray, started 1e-6 mm along (beyond the round-off of the
+    // hit point, ~1e-13 mm at these scales), is intersected again with the whole mirror. The
+    // concave ellipsoid, seen from inside, must show re-hits, or the test could not fail.
+    let mut rng = Pcg64::seed_from_u64(31);
+    let (cone, beta) = prototype_cone();
+    let shapes = [
+        MirrorShape::Cone(cone),
+        MirrorShape::Cone(Cone::new(2.0 * beta, 40.0, 2.0)),
+        MirrorShape::Quadric(Quadric::new(
+            QuadricKind::Paraboloid { focal_length: 10.0 },
+            40.0,
+        )),
+        MirrorShape::Quadric(Quadric::new(
+            QuadricKind::Hyperboloid { k: 6.0, c: 80.0 },
+            40.0,
+        )),
+        MirrorShape::Quadric(Quadric::new(
+            QuadricKind::Sphere {
+                radius: 30.0,
+                center: 50.0,
+            },
+            29.0,
+        )),
+        MirrorShape::Plane(PlaneMirror {
+            distance: 20.0,
+            radius: 30.0,
+        }),
+        MirrorShape::Quadric(Quadric::new(
+            QuadricKind::Ellipsoid {
+                c: 60.0,
+                semi_major: 50.0,
+            },
+            35.0,
+        )),
+    ];
+    for shape in shapes {
+        let convex = shape.is_convex_toward_camera();
+        let m = analytic(shape.clone());
+        assert_eq!(m.reflects_at_most_once(), convex);
+        let reach = 2.0 * shape.bounding_radius();
+        let (mut fronts, mut again) = (0, 0);
+        for _ in 0..120_000 {
+            let o = Vec3::new(
+                reach * (2.0 * rng.random::<f64>() - 1.0),
+                reach * (2.0 * rng.random::<f64>() - 1.0),
+                reach * (2.0 * rng.random::<f64>() - 1.0),
+            );
+            // A uniform direction (Archimedes: z uniform in [-1, 1]).
+            let z: f64 = 2.0 * rng.random::<f64>() - 1.0;
+            let phi = rng.random::<f64>() * TAU;
+            let s = (1.0 - z * z).sqrt();
+            let ray = Ray::new(o, Vec3::new(s * phi.cos(), s * phi.sin(), z));
+            let Some(hit) = m.intersect(&ray, f64::INFINITY) else {
+                continue;
+            };
+            if hit.side != SurfaceSide::Front {
+                continue;
+            }
+            fronts += 1;
+            let out = reflect(&ray.dir, &hit.normal);
+            let next = Ray::new(hit.point + out * 1e-6, out);
+            if m.intersect(&next, f64::INFINITY).is_some() {
+                again += 1;
+            }
+        }
+        assert!(fronts > 1000, "{shape:?}: only {fronts} front hits");
+        if convex {
+            assert_eq!(
+                again, 0,
+                "{shape:?}: {again} of {fronts} reflections met it again"
+            );
+        } else {
+            assert!(
+                again > 100,
+                "{shape:?}: {again} of {fronts} reflections met it again"
+            );
+        }
+    }
+}

@@ -313,10 +313,9 @@ mod tests {
             (p.rays, p.landed, p.sum_px, p.sum_py),
             (s.rays, s.landed, s.sum_px, s.sum_py)
         );
-        // Every ray came from the pupil, so nearly all land (the general path blocks a few
-        // per cent as "mirror back": round-off of hits from 1 m away within 0.3 mm of the
-        // tip lets the reflected ray re-hit the cone); with the pupil at the tip they are
-        // direct or ghost about equally (the rig's physics).
+        // Every ray came from the pupil, so nearly all land (a ray from the aperture's rim
+        // can fail the stop test by round-off); with the pupil at the tip they are direct
+        // or ghost about equally (the rig's physics).
         assert!(s.landed as f64 > 0.95 * s.rays as f64, "{s:?}");
         assert_eq!(s.direct + s.ghost, s.landed);
         assert!(s.direct > s.landed / 4 && s.ghost > s.landed / 4, "{s:?}");

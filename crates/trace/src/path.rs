@@ -1,15 +1,29 @@
 //! One ray's path through the rig. Forward paths start at a world point and end at the
 //! camera (or not); backward paths start on the lens plane and end in the world (or not).
-//! Both share the rig's nearest-hit query, so every mirror representation and every
-//! occluder is treated identically in both directions.
+//! Both share the rig's nearest-hit query ([`next_hit`]), so every mirror representation and
+//! every occluder is treated identically in both directions.
 
 use crate::fate::{BlockReason, Fate};
 use katoptra_optics::math::reflect;
 use katoptra_optics::{Ray, Rig, SceneHit, SensorHit, SurfaceSide, Vec2};
 
 /// Reflections after which a path is abandoned (counted as missed). Convex mirrors reflect
-/// a ray at most once; the bound only matters for concave or meshed surfaces.
+/// a ray at most once (and are not tested again after it: [`next_hit`]); the bound only
+/// matters for concave or meshed surfaces.
 pub const MAX_REFLECTIONS: u32 = 8;
+
+/// The segment's nearest hit after `reflections` reflections: mirror and occluders, or only
+/// the occluders once a mirror that cannot be met again has reflected the ray (a convex
+/// surface, docs/physics.md#mirrors, "One reflection": a second test could only find a
+/// round-off root).
+#[inline]
+fn next_hit(rig: &Rig, ray: &Ray, t_max: f64, reflections: u32) -> Option<SceneHit> {
+    if reflections > 0 && rig.mirror.reflects_at_most_once() {
+        rig.nearest_occluder_hit(ray, t_max)
+    } else {
+        rig.nearest_hit(ray, t_max)
+    }
+}
 
 /// Where a forward path ends before the camera decides.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -41,7 +55,7 @@ pub fn forward_path(rig: &Rig, mut ray: Ray) -> ForwardEnd {
         } else {
             f64::INFINITY
         };
-        match rig.nearest_hit(&ray, t_lens) {
+        match next_hit(rig, &ray, t_lens, reflections) {
             None => {
                 return if t_lens.is_finite() {
                     ForwardEnd::AtCamera {
@@ -133,7 +147,7 @@ pub fn backward_path(rig: &Rig, mut ray: Ray) -> BackwardEnd {
     let mut reflections = 0;
     let mut last_mirror_xy = Vec2::zeros();
     loop {
-        match rig.nearest_hit(&ray, f64::INFINITY) {
+        match next_hit(rig, &ray, f64::INFINITY, reflections) {
             None => {
                 return BackwardEnd::Escaped {
                     ray,

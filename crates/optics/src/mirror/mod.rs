@@ -119,6 +119,18 @@ impl MirrorShape {
             .fold(0.0, f64::max)
     }
 
+    /// True when the reflective surface is convex toward the camera: it lies on the boundary
+    /// of a convex solid, and its reflective-side normal points out of that solid. A ray that
+    /// reflects off the front of such a surface then never meets the surface again
+    /// (docs/physics.md#mirrors, "One reflection"). True for the cone, the paraboloid, the
+    /// hyperboloid, the sphere and the plane; false for the ellipsoid, seen from inside.
+    pub fn is_convex_toward_camera(&self) -> bool {
+        match self {
+            MirrorShape::Cone(_) | MirrorShape::Plane(_) => true,
+            MirrorShape::Quadric(q) => !matches!(q.kind, QuadricKind::Ellipsoid { .. }),
+        }
+    }
+
     /// True when the local point lies inside the solid body of the mirror (only a cone is a
     /// solid; shells have no inside).
     pub fn contains_local(&self, p: &Vec3) -> bool {
@@ -171,6 +183,17 @@ impl Mirror {
             system_from_mirror,
             identity_pose,
             bounding_radius,
+        }
+    }
+
+    /// True when no ray can reflect off this mirror twice: an analytic surface convex toward
+    /// the camera ([`MirrorShape::is_convex_toward_camera`]). A mesh can re-hit itself (its
+    /// interpolated normals are not the facets' normals), so the tracer tests it again.
+    #[inline]
+    pub fn reflects_at_most_once(&self) -> bool {
+        match &self.geometry {
+            MirrorGeometry::Analytic(s) => s.is_convex_toward_camera(),
+            MirrorGeometry::Mesh { .. } => false,
         }
     }
 
