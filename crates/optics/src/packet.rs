@@ -99,6 +99,11 @@ pub struct ChainOutput {
     pub status: Vec<u8>,
     /// 1 when the ray reflected off the mirror before reaching the camera, else 0.
     pub reflected: Vec<u8>,
+    /// 1 when a reflected ray lands as a ghost, else 0: the sign of the dot product of the
+    /// mirror point's offset from the axis and the landing's image offset, the rule and the
+    /// arithmetic of `katoptra_trace::Fate::reflected` (docs/physics.md#path-fates).
+    /// Meaningful for `Landed` rays with `reflected == 1`.
+    pub ghost: Vec<u8>,
     /// Landing position (pixel coordinates), meaningful for `Landed`.
     pub pixel_x: Vec<f64>,
     pub pixel_y: Vec<f64>,
@@ -116,7 +121,7 @@ pub struct ChainOutput {
 
 impl ChainOutput {
     pub fn resize(&mut self, n: usize) {
-        for v in [&mut self.status, &mut self.reflected] {
+        for v in [&mut self.status, &mut self.reflected, &mut self.ghost] {
             v.resize(n, 0);
         }
         for v in [
@@ -383,9 +388,9 @@ impl ConeChain {
     }
 
     /// One packet; see [`Self::forward`]. Returns the status codes (as f64), the reflected
-    /// mask and the pixel, sensor, lens and mirror points.
+    /// and ghost masks and the pixel, sensor, lens and mirror points.
     #[inline(always)]
-    fn forward_packet(&self, o: [V; 3], d: [V; 3]) -> (V, V, [V; 8]) {
+    fn forward_packet(&self, o: [V; 3], d: [V; 3]) -> (V, V, V, [V; 8]) {
         let [ox, oy, oz] = o;
         let [dx, dy, dz] = d;
         let zero = V::ZERO;
@@ -463,9 +468,15 @@ impl ConeChain {
         status = h.absorber.select(code(ChainStatus::MirrorAbsorber), status);
         status = h.back.select(code(ChainStatus::MirrorBack), status);
         status = h.undecided.select(code(ChainStatus::Fallback), status);
+        // `Fate::reflected`: ghost unless `m . o >= 0`, with the image offset
+        // `o = (pixel - c) pitch` (`Sensor::image_offset_mm`, the same bits).
+        let o_x = (pix_x - splat(self.c_x)) * splat(self.pitch_x);
+        let o_y = (pix_y - splat(self.c_y)) * splat(self.pitch_y);
+        let ghost = front & !(h.px * o_x + h.py * o_y).simd_ge(zero);
         (
             status,
             front,
+            ghost,
             [pix_x, pix_y, s_x, s_y, p_x, p_y, h.px, h.py],
         )
     }
@@ -513,6 +524,7 @@ impl ConeChain {
         let (dx, dy, dz) = (&rays.dx[..n], &rays.dy[..n], &rays.dz[..n]);
         let status = &mut out.status[..n];
         let reflected = &mut out.reflected[..n];
+        let ghost = &mut out.ghost[..n];
         let pixel_x = &mut out.pixel_x[..n];
         let pixel_y = &mut out.pixel_y[..n];
         let sensor_x = &mut out.sensor_x[..n];
@@ -534,15 +546,16 @@ impl ConeChain {
         let full = n - n % LANES;
         let mut i = 0;
         while i < full {
-            let (st, refl, vals) = self.forward_packet(
+            let (st, refl, gh, vals) = self.forward_packet(
                 [load(ox, i), load(oy, i), load(oz, i)],
                 [load(dx, i), load(dy, i), load(dz, i)],
             );
             let st = st.to_array();
-            let refl = refl.to_bitmask();
+            let (refl, gh) = (refl.to_bitmask(), gh.to_bitmask());
             for l in 0..LANES {
                 status[i + l] = st[l] as u8;
                 reflected[i + l] = ((refl >> l) & 1) as u8;
+                ghost[i + l] = ((gh >> l) & 1) as u8;
             }
             let [px, py, sx, sy, lx, ly, mx, my] = vals;
             store(pixel_x, i, px);
@@ -559,17 +572,18 @@ impl ConeChain {
         if i < n {
             let idx = |l: usize| (i + l).min(n - 1);
             let load = |v: &[f64]| V::new([v[idx(0)], v[idx(1)], v[idx(2)], v[idx(3)]]);
-            let (st, refl, vals) = self.forward_packet(
+            let (st, refl, gh, vals) = self.forward_packet(
                 [load(ox), load(oy), load(oz)],
                 [load(dx), load(dy), load(dz)],
             );
             let st = st.to_array();
-            let refl = refl.to_bitmask();
+            let (refl, gh) = (refl.to_bitmask(), gh.to_bitmask());
             let vals = vals.map(|v| v.to_array());
             for l in 0..n - i {
                 let j = i + l;
                 status[j] = st[l] as u8;
                 reflected[j] = ((refl >> l) & 1) as u8;
+                ghost[j] = ((gh >> l) & 1) as u8;
                 pixel_x[j] = vals[0][l];
                 pixel_y[j] = vals[1][l];
                 sensor_x[j] = vals[2][l];

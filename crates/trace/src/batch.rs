@@ -161,10 +161,11 @@ impl<'a> ForwardBatch<'a> {
                         lens_point_mm: Vec2::new(out.lens_x[i], out.lens_y[i]),
                     };
                     if out.reflected[i] == 1 {
-                        let fate = Fate::reflected(
-                            Vec2::new(out.mirror_x[i], out.mirror_y[i]),
-                            rig.camera.sensor.image_offset_mm(hit.pixel),
-                        );
+                        let fate = if out.ghost[i] == 1 {
+                            Fate::Ghost
+                        } else {
+                            Fate::Direct
+                        };
                         (fate, Some(hit), 1.0 * rig.mirror.reflectance)
                     } else {
                         (Fate::Unreflected, Some(hit), 1.0)

@@ -217,7 +217,8 @@ pub fn trace_range_scalar(
 
 /// Traces rays `range` of the bundle through the vectorised chain
 /// (`katoptra_optics::packet`), rays it hands back through the general path. The landed
-/// rays are split into direct and ghost by `Fate::reflected`, as in the general path.
+/// rays are split into direct and ghost by the chain's `ghost` flags (`Fate::reflected`'s
+/// rule, computed in the kernel).
 pub fn trace_range_packet(
     rig: &Rig,
     chain: &ConeChain,
@@ -228,7 +229,6 @@ pub fn trace_range_packet(
     let rays = bundle.slices_in(range.clone());
     chain.forward(rays, out);
     let n = rays.len();
-    let sensor = &rig.camera.sensor;
     let mut s = ChainSummary {
         rays: n as u64,
         ..ChainSummary::default()
@@ -240,15 +240,10 @@ pub fn trace_range_packet(
             s.landed += 1;
             s.sum_px += px;
             s.sum_py += py;
-            if out.reflected[i] == 1 {
-                let mirror_xy = Vec2::new(out.mirror_x[i], out.mirror_y[i]);
-                let image_offset_mm = sensor.image_offset_mm(Vec2::new(px, py));
-                if Fate::reflected(mirror_xy, image_offset_mm) == Fate::Direct {
-                    s.direct += 1;
-                } else {
-                    s.ghost += 1;
-                }
-            }
+            // Without branches: reflected and ghost are 0 or 1.
+            let (refl, ghost) = (u64::from(out.reflected[i]), u64::from(out.ghost[i]));
+            s.ghost += refl & ghost;
+            s.direct += refl & (1 - ghost);
         } else if status == ChainStatus::Fallback as u8 {
             let (fate, hit, _) = forward_fate(rig, bundle.ray(range.start + i));
             let mut one = ChainSummary::default();
@@ -309,10 +304,7 @@ mod tests {
         let chain = ConeChain::new(&rig).unwrap();
         let mut out = ChainOutput::default();
         let p = trace_range_packet(&rig, &chain, &bundle, 0..bundle.len(), &mut out);
-        assert_eq!(
-            (p.rays, p.landed, p.sum_px, p.sum_py),
-            (s.rays, s.landed, s.sum_px, s.sum_py)
-        );
+        assert_eq!(p, s);
         // Every ray came from the pupil, so nearly all land (a ray from the aperture's rim
         // can fail the stop test by round-off); with the pupil at the tip they are direct
         // or ghost about equally (the rig's physics).

@@ -6,6 +6,7 @@ mod common;
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::packet::{ChainStatus, ConeChain};
 use katoptra_optics::{Ray, Rig, Vec3};
+use katoptra_trace::Fate;
 use katoptra_trace::batch::{ForwardBatch, RayBuffer};
 use katoptra_trace::path::forward_fate;
 use katoptra_trace::trace_spot;
@@ -31,13 +32,20 @@ fn rays(seed: u64, n: usize) -> RayBuffer {
     buf
 }
 
-fn check(rig: &Rig, buf: &RayBuffer) -> [usize; 9] {
+/// Checks every ray; returns the counts by chain status and the direct and ghost landings.
+fn check(rig: &Rig, buf: &RayBuffer) -> ([usize; 9], [usize; 2]) {
     let mut batch = ForwardBatch::new(rig);
     assert!(batch.is_vectorised());
     let mut seen = 0;
+    let mut direct_ghost = [0, 0];
     batch.trace(buf, |i, fate, hit, throughput| {
         let (f2, h2, t2) = forward_fate(rig, buf.ray(i));
         assert_eq!(fate, f2, "ray {i}");
+        match fate {
+            Fate::Direct => direct_ghost[0] += 1,
+            Fate::Ghost => direct_ghost[1] += 1,
+            _ => {}
+        }
         assert_eq!(throughput.to_bits(), t2.to_bits(), "ray {i}");
         match (hit, h2) {
             (Some(a), Some(b)) => {
@@ -67,6 +75,7 @@ fn check(rig: &Rig, buf: &RayBuffer) -> [usize; 9] {
     let n = buf.len();
     assert_eq!(a.status[..n], b.status[..n]);
     assert_eq!(a.reflected[..n], b.reflected[..n]);
+    assert_eq!(a.ghost[..n], b.ghost[..n]);
     for (x, y) in [
         (&a.pixel_x, &b.pixel_x),
         (&a.pixel_y, &b.pixel_y),
@@ -89,20 +98,21 @@ fn check(rig: &Rig, buf: &RayBuffer) -> [usize; 9] {
     for &s in &batch.output().status[..buf.len()] {
         by_status[ChainStatus::from_code(s) as usize] += 1;
     }
-    by_status
+    (by_status, direct_ghost)
 }
 
 #[test]
 fn vectorised_chain_matches_the_general_path_bit_for_bit() {
-    let mut landed = 0;
+    let (mut landed, mut direct, mut ghost) = (0, 0, 0);
     for (k, (lens_from_tip, stop_z)) in
         [(0.0, 0.0), (6.0, 0.0), (6.0, 3.0), (3.0, -3.0), (6.0, -6.0)]
             .into_iter()
             .enumerate()
     {
         let rig = common::prototype(lens_from_tip, 11.0, stop_z, common::focus(1000.0));
-        let by_status = check(&rig, &rays(k as u64, 20_000));
+        let (by_status, [d, g]) = check(&rig, &rays(k as u64, 20_000));
         landed += by_status[ChainStatus::Landed as usize];
+        (direct, ghost) = (direct + d, ghost + g);
         // The spot bundle of one world point (importance-sampled toward the pupil).
         let w = direction_from_az_el(0.5, 8f64.to_radians()) * 1000.0;
         let spot = trace_spot(&rig, &w, 1, 1);
@@ -118,13 +128,22 @@ fn vectorised_chain_matches_the_general_path_bit_for_bit() {
                 );
                 buf.push(&Ray::new(w, dir));
             }
-            let by_status = check(&rig, &buf);
+            let (by_status, [d, g]) = check(&rig, &buf);
             landed += by_status[ChainStatus::Landed as usize];
+            (direct, ghost) = (direct + d, ghost + g);
         }
     }
+    // The benchmark's rig and bundle: the pupil at the tip, so about half the landings are
+    // ghosts (the other rigs' pupils sit below the tip and see few).
+    let (by_status, [d, g]) = check(
+        &katoptra_trace::bench::peer_rig(),
+        &katoptra_trace::bench::forward_bundle(20_000, 3),
+    );
+    landed += by_status[ChainStatus::Landed as usize];
+    (direct, ghost) = (direct + d, ghost + g);
     assert!(
-        landed > 1000,
-        "too few landed rays to test the chain: {landed}"
+        landed > 1000 && direct > 5000 && ghost > 5000,
+        "too few landed rays to test the chain: {landed} ({direct} direct, {ghost} ghost)"
     );
 }
 
