@@ -286,7 +286,9 @@ impl ConeChain {
         let disc = b * b - a * c;
         let real = !(disc.simd_lt(zero) | !disc.is_finite());
         let q = -(b + copysign(disc.sqrt(), b));
-        let solvable = real & q.simd_ne(zero);
+        // `q == 0` with `a != 0` is the double root `(0, 0)` of `solve_half_quadratic`
+        // (`q / a` is then 0 and `c / q` NaN, which no test below accepts).
+        let solvable = real & (q.simd_ne(zero) | a.simd_ne(zero));
         let t1 = t0 + a.simd_ne(zero).select(q / a, inf);
         let t2 = t0 + c / q;
         let z1 = oz + t1 * dz;

@@ -154,3 +154,36 @@ fn rigs_the_chain_does_not_cover_use_the_general_path() {
     assert!(ConeChain::new(&mesh).is_none());
     assert!(!ForwardBatch::new(&mesh).is_vectorised());
 }
+
+#[test]
+fn a_ray_tangent_to_the_cone_at_an_exact_double_root() {
+    // The lateral quadratic's double root `b = 0`, `disc = 0`, `c = 0` with `a != 0` (a line
+    // touching the cone along a parallel circle): `solve_half_quadratic` returns the root
+    // `(0, 0)` and the general path finds a hit at the touching point (on its back, `d . n =
+    // 0`); the kernel must too. Such exact zeros need a point where the rounded `c` is exactly
+    // 0, searched for here with the kernel's own arithmetic (`k = tan^2`, `c = x^2 - k z^2`).
+    let rig = common::prototype(6.0, 11.0, 0.0, common::focus(1000.0));
+    let tan = (106.6_f64.to_radians() / 2.0).tan();
+    let k = tan * tan;
+    let mut buf = RayBuffer::with_capacity(64);
+    for i in 1..20_000 {
+        let z = 1.0 + i as f64 * 0.0019;
+        let x = (k * z * z).sqrt();
+        if (x * x + 0.0 * 0.0) - k * z * z == 0.0 {
+            // Along +y through (x, 0, z): closest approach to the apex at t = 10, exactly.
+            buf.push(&Ray::new(Vec3::new(x, -10.0, z), Vec3::y()));
+        }
+        if buf.len() == 64 {
+            break;
+        }
+    }
+    assert!(buf.len() >= 8, "only {} exact tangent points", buf.len());
+    for i in 0..buf.len() {
+        assert_eq!(
+            forward_fate(&rig, buf.ray(i)).0,
+            Fate::Blocked(katoptra_trace::BlockReason::MirrorBack),
+            "ray {i}"
+        );
+    }
+    check(&rig, &buf);
+}
