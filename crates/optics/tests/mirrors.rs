@@ -328,6 +328,35 @@ fn camera_and_plane_mirror_image_a_point_where_the_camera_sees_its_virtual_image
 }
 
 /// The prototype cone: apex angle 106.6 degrees, 40 mm high, sharp tip.
+/// The prototype cone, a paraboloid, a hyperboloid, an ellipsoid and a sphere, in this order.
+fn one_of_each_kind() -> Vec<MirrorShape> {
+    vec![
+        MirrorShape::Cone(prototype_cone().0),
+        MirrorShape::Quadric(Quadric::new(
+            QuadricKind::Paraboloid { focal_length: 10.0 },
+            40.0,
+        )),
+        MirrorShape::Quadric(Quadric::new(
+            QuadricKind::Hyperboloid { k: 6.0, c: 80.0 },
+            40.0,
+        )),
+        MirrorShape::Quadric(Quadric::new(
+            QuadricKind::Ellipsoid {
+                c: 60.0,
+                semi_major: 50.0,
+            },
+            35.0,
+        )),
+        MirrorShape::Quadric(Quadric::new(
+            QuadricKind::Sphere {
+                radius: 50.0,
+                center: 60.0,
+            },
+            40.0,
+        )),
+    ]
+}
+
 fn prototype_cone() -> (Cone, f64) {
     let alpha = 106.6_f64.to_radians();
     (Cone::new(alpha, 40.0, 0.0), alpha / 2.0)
@@ -513,32 +542,8 @@ fn principal_curvatures_match_closed_forms_and_the_turning_of_the_normal() {
     // principal direction; the normals returned by `intersect` at r +- h (meridional) and
     // at azimuths +- h/r (sagittal) give k by central differences, error O(h^2) ~ 1e-8 for
     // h = 1e-4 mm, so 1e-6 relative is the tolerance.
-    let (cone, beta) = prototype_cone();
-    let shapes = [
-        MirrorShape::Cone(cone),
-        MirrorShape::Quadric(Quadric::new(
-            QuadricKind::Paraboloid { focal_length: 10.0 },
-            40.0,
-        )),
-        MirrorShape::Quadric(Quadric::new(
-            QuadricKind::Hyperboloid { k: 6.0, c: 80.0 },
-            40.0,
-        )),
-        MirrorShape::Quadric(Quadric::new(
-            QuadricKind::Ellipsoid {
-                c: 60.0,
-                semi_major: 50.0,
-            },
-            35.0,
-        )),
-        MirrorShape::Quadric(Quadric::new(
-            QuadricKind::Sphere {
-                radius: 50.0,
-                center: 60.0,
-            },
-            40.0,
-        )),
-    ];
+    let (_, beta) = prototype_cone();
+    let shapes = one_of_each_kind();
     let vertex_k = [
         None,
         Some(1.0 / 20.0),
@@ -661,46 +666,33 @@ fn cone_tip_and_faces_absorb() {
 }
 
 #[test]
-fn only_the_concave_ellipsoid_sends_a_reflected_ray_back_onto_itself() {
+fn only_concave_mirrors_send_a_reflected_ray_back_onto_themselves() {
     // docs/physics.md#mirrors, "One reflection": a surface convex toward the camera bounds a
     // convex solid, and a front reflection leaves along its outward side, so no later point
     // of the reflected ray lies on the surface. The tracer relies on it
     // (`Mirror::reflects_at_most_once`); here random rays from all around each mirror are
     // reflected and the reflected ray, started 1e-6 mm along (beyond the round-off of the
     // hit point, ~1e-13 mm at these scales), is intersected again with the whole mirror. The
-    // concave ellipsoid, seen from inside, must show re-hits, or the test could not fail.
+    // concave ones (the ellipsoid seen from inside, a paraboloid with a negative focal
+    // length) must show re-hits, or the test could not fail.
     let mut rng = Pcg64::seed_from_u64(31);
-    let (cone, beta) = prototype_cone();
-    let shapes = [
-        MirrorShape::Cone(cone),
+    let (_, beta) = prototype_cone();
+    let mut shapes = one_of_each_kind();
+    shapes.extend([
         MirrorShape::Cone(Cone::new(2.0 * beta, 40.0, 2.0)),
-        MirrorShape::Quadric(Quadric::new(
-            QuadricKind::Paraboloid { focal_length: 10.0 },
-            40.0,
-        )),
-        MirrorShape::Quadric(Quadric::new(
-            QuadricKind::Hyperboloid { k: 6.0, c: 80.0 },
-            40.0,
-        )),
-        MirrorShape::Quadric(Quadric::new(
-            QuadricKind::Sphere {
-                radius: 30.0,
-                center: 50.0,
-            },
-            29.0,
-        )),
         MirrorShape::Plane(PlaneMirror {
             distance: 20.0,
             radius: 30.0,
         }),
+        // Not a scene file's paraboloid (their focal length is positive): a dome seen from
+        // below, concave toward the camera.
         MirrorShape::Quadric(Quadric::new(
-            QuadricKind::Ellipsoid {
-                c: 60.0,
-                semi_major: 50.0,
+            QuadricKind::Paraboloid {
+                focal_length: -10.0,
             },
-            35.0,
+            40.0,
         )),
-    ];
+    ]);
     for shape in shapes {
         let convex = shape.is_convex_toward_camera();
         let m = analytic(shape.clone());

@@ -123,11 +123,18 @@ impl MirrorShape {
     /// of a convex solid, and its reflective-side normal points out of that solid. A ray that
     /// reflects off the front of such a surface then never meets the surface again
     /// (docs/physics.md#mirrors, "One reflection"). True for the cone, the paraboloid, the
-    /// hyperboloid, the sphere and the plane; false for the ellipsoid, seen from inside.
+    /// hyperboloid, the sphere and the plane with the parameters scene files allow (positive
+    /// focal length, focal separation and radius); false for the ellipsoid, seen from inside,
+    /// and for any other parameters (a false answer only costs a second test).
     pub fn is_convex_toward_camera(&self) -> bool {
         match self {
             MirrorShape::Cone(_) | MirrorShape::Plane(_) => true,
-            MirrorShape::Quadric(q) => !matches!(q.kind, QuadricKind::Ellipsoid { .. }),
+            MirrorShape::Quadric(q) => match q.kind {
+                QuadricKind::Paraboloid { focal_length } => focal_length > 0.0,
+                QuadricKind::Hyperboloid { k, c } => k > 2.0 && c > 0.0,
+                QuadricKind::Sphere { radius, .. } => radius > 0.0,
+                QuadricKind::Ellipsoid { .. } => false,
+            },
         }
     }
 
