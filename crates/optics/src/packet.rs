@@ -113,10 +113,6 @@ pub struct ChainOutput {
     /// Lens-plane crossing (camera frame, mm).
     pub lens_x: Vec<f64>,
     pub lens_y: Vec<f64>,
-    /// x and y of the mirror point (system frame) of reflected rays: the azimuth of the
-    /// reflection is `atan2(y, x)`.
-    pub mirror_x: Vec<f64>,
-    pub mirror_y: Vec<f64>,
 }
 
 impl ChainOutput {
@@ -131,8 +127,6 @@ impl ChainOutput {
             &mut self.sensor_y,
             &mut self.lens_x,
             &mut self.lens_y,
-            &mut self.mirror_x,
-            &mut self.mirror_y,
         ] {
             v.resize(n, 0.0);
         }
@@ -390,9 +384,9 @@ impl ConeChain {
     }
 
     /// One packet; see [`Self::forward`]. Returns the status codes (as f64), the reflected
-    /// and ghost masks and the pixel, sensor, lens and mirror points.
+    /// and ghost masks and the pixel, sensor and lens points.
     #[inline(always)]
-    fn forward_packet(&self, o: [V; 3], d: [V; 3]) -> (V, V, V, [V; 8]) {
+    fn forward_packet(&self, o: [V; 3], d: [V; 3]) -> (V, V, V, [V; 6]) {
         let [ox, oy, oz] = o;
         let [dx, dy, dz] = d;
         let zero = V::ZERO;
@@ -475,12 +469,7 @@ impl ConeChain {
         let o_x = (pix_x - splat(self.c_x)) * splat(self.pitch_x);
         let o_y = (pix_y - splat(self.c_y)) * splat(self.pitch_y);
         let ghost = front & !(h.px * o_x + h.py * o_y).simd_ge(zero);
-        (
-            status,
-            front,
-            ghost,
-            [pix_x, pix_y, s_x, s_y, p_x, p_y, h.px, h.py],
-        )
+        (status, front, ghost, [pix_x, pix_y, s_x, s_y, p_x, p_y])
     }
 
     /// Traces every ray of `rays` (system frame, heading from the world toward the rig)
@@ -533,8 +522,6 @@ impl ConeChain {
         let sensor_y = &mut out.sensor_y[..n];
         let lens_x = &mut out.lens_x[..n];
         let lens_y = &mut out.lens_y[..n];
-        let mirror_x = &mut out.mirror_x[..n];
-        let mirror_y = &mut out.mirror_y[..n];
         // Full packets: whole-vector loads and stores (no per-lane index clamping).
         #[inline(always)]
         fn load(v: &[f64], i: usize) -> V {
@@ -559,15 +546,13 @@ impl ConeChain {
                 reflected[i + l] = ((refl >> l) & 1) as u8;
                 ghost[i + l] = ((gh >> l) & 1) as u8;
             }
-            let [px, py, sx, sy, lx, ly, mx, my] = vals;
+            let [px, py, sx, sy, lx, ly] = vals;
             store(pixel_x, i, px);
             store(pixel_y, i, py);
             store(sensor_x, i, sx);
             store(sensor_y, i, sy);
             store(lens_x, i, lx);
             store(lens_y, i, ly);
-            store(mirror_x, i, mx);
-            store(mirror_y, i, my);
             i += LANES;
         }
         // The tail, padded with copies of the last ray.
@@ -592,8 +577,6 @@ impl ConeChain {
                 sensor_y[j] = vals[3][l];
                 lens_x[j] = vals[4][l];
                 lens_y[j] = vals[5][l];
-                mirror_x[j] = vals[6][l];
-                mirror_y[j] = vals[7][l];
             }
         }
     }

@@ -12,7 +12,7 @@
 mod common;
 
 use common::*;
-use katoptra_optics::math::{Ray, Vec2, Vec3, elevation, reflect};
+use katoptra_optics::math::{Ray, Vec2, Vec3, direction_from_az_el, elevation, reflect};
 use katoptra_optics::mirror::{Cone, PlaneMirror, Quadric, QuadricKind};
 use katoptra_optics::{Mirror, MirrorGeometry, MirrorHit, MirrorShape, SurfaceSide};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
@@ -705,11 +705,9 @@ fn only_concave_mirrors_send_a_reflected_ray_back_onto_themselves() {
                 reach * (2.0 * rng.random::<f64>() - 1.0),
                 reach * (2.0 * rng.random::<f64>() - 1.0),
             );
-            // A uniform direction (Archimedes: z uniform in [-1, 1]).
-            let z: f64 = 2.0 * rng.random::<f64>() - 1.0;
-            let phi = rng.random::<f64>() * TAU;
-            let s = (1.0 - z * z).sqrt();
-            let ray = Ray::new(o, Vec3::new(s * phi.cos(), s * phi.sin(), z));
+            // A uniform direction (Archimedes: the sine of the elevation uniform in [-1, 1]).
+            let el = (2.0 * rng.random::<f64>() - 1.0).asin();
+            let ray = Ray::new(o, direction_from_az_el(rng.random::<f64>() * TAU, el));
             let Some(hit) = m.intersect(&ray, f64::INFINITY) else {
                 continue;
             };

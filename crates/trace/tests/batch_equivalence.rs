@@ -83,8 +83,6 @@ fn check(rig: &Rig, buf: &RayBuffer) -> ([usize; 9], [usize; 2]) {
         (&a.sensor_y, &b.sensor_y),
         (&a.lens_x, &b.lens_x),
         (&a.lens_y, &b.lens_y),
-        (&a.mirror_x, &b.mirror_x),
-        (&a.mirror_y, &b.mirror_y),
     ] {
         for i in 0..n {
             assert_eq!(
