@@ -1,7 +1,8 @@
 //! One ray's path through the rig. Forward paths start at a world point and end at the
 //! camera (or not); backward paths start on the lens plane and end in the world (or not).
-//! Both share the rig's nearest-hit query ([`next_hit`]), so every mirror representation and
-//! every occluder is treated identically in both directions.
+//! Both are one loop ([`walk`]) over the rig's nearest-hit query ([`next_hit`]), differing
+//! only in where a segment ends, so every mirror representation and every occluder is
+//! treated identically in both directions.
 
 use crate::fate::{BlockReason, Fate};
 use katoptra_optics::math::reflect;
@@ -41,50 +42,88 @@ pub enum ForwardEnd {
     Missed,
 }
 
-/// Traces `ray` (system frame) from a world point until it reaches the lens plane, is
-/// absorbed, or leaves the rig.
-#[inline]
-pub fn forward_path(rig: &Rig, mut ray: Ray) -> ForwardEnd {
-    let lens_z = rig.camera.lens_z_system;
+/// What a walk through mirror and occluders ([`walk`]) ends in.
+enum Walk {
+    /// No hit before the segment's end `t_end` (infinite: the segment has none).
+    Leaves {
+        ray: Ray,
+        t_end: f64,
+        reflections: u32,
+        last_mirror_xy: Vec2,
+        throughput: f64,
+    },
+    Blocked(BlockReason),
+    Missed,
+}
+
+/// The loop both directions share: follows `ray` (system frame) through mirror reflections
+/// until a segment meets nothing before `segment_end` of it, is absorbed, or has reflected
+/// [`MAX_REFLECTIONS`] times.
+#[inline(always)]
+fn walk(rig: &Rig, mut ray: Ray, segment_end: impl Fn(&Ray) -> f64) -> Walk {
     let mut throughput = 1.0;
     let mut reflections = 0;
     let mut last_mirror_xy = Vec2::zeros();
     loop {
-        let t_lens = if ray.dir.z < 0.0 && ray.origin.z > lens_z {
-            (lens_z - ray.origin.z) / ray.dir.z
-        } else {
-            f64::INFINITY
-        };
-        match next_hit(rig, &ray, t_lens, reflections) {
+        let t_end = segment_end(&ray);
+        match next_hit(rig, &ray, t_end, reflections) {
             None => {
-                return if t_lens.is_finite() {
-                    ForwardEnd::AtCamera {
-                        ray,
-                        reflections,
-                        last_mirror_xy,
-                        throughput,
-                    }
-                } else {
-                    ForwardEnd::Missed
+                return Walk::Leaves {
+                    ray,
+                    t_end,
+                    reflections,
+                    last_mirror_xy,
+                    throughput,
                 };
             }
             Some(SceneHit::Occluder { index, .. }) => {
-                return ForwardEnd::Blocked(BlockReason::Occluder(index));
+                return Walk::Blocked(BlockReason::Occluder(index));
             }
             Some(SceneHit::Mirror(hit)) => match hit.side {
                 SurfaceSide::Front => {
                     if reflections == MAX_REFLECTIONS {
-                        return ForwardEnd::Missed;
+                        return Walk::Missed;
                     }
                     reflections += 1;
                     throughput *= rig.mirror.reflectance;
                     last_mirror_xy = hit.point.xy();
                     ray = Ray::new(hit.point, reflect(&ray.dir, &hit.normal));
                 }
-                SurfaceSide::Back => return ForwardEnd::Blocked(BlockReason::MirrorBack),
-                SurfaceSide::Absorber => return ForwardEnd::Blocked(BlockReason::MirrorAbsorber),
+                SurfaceSide::Back => return Walk::Blocked(BlockReason::MirrorBack),
+                SurfaceSide::Absorber => return Walk::Blocked(BlockReason::MirrorAbsorber),
             },
         }
+    }
+}
+
+/// Traces `ray` (system frame) from a world point until it reaches the lens plane, is
+/// absorbed, or leaves the rig.
+#[inline]
+pub fn forward_path(rig: &Rig, ray: Ray) -> ForwardEnd {
+    let lens_z = rig.camera.lens_z_system;
+    // Each segment ends where it crosses the lens plane heading for the camera.
+    let t_lens = |ray: &Ray| {
+        if ray.dir.z < 0.0 && ray.origin.z > lens_z {
+            (lens_z - ray.origin.z) / ray.dir.z
+        } else {
+            f64::INFINITY
+        }
+    };
+    match walk(rig, ray, t_lens) {
+        Walk::Leaves {
+            ray,
+            t_end,
+            reflections,
+            last_mirror_xy,
+            throughput,
+        } if t_end.is_finite() => ForwardEnd::AtCamera {
+            ray,
+            reflections,
+            last_mirror_xy,
+            throughput,
+        },
+        Walk::Leaves { .. } | Walk::Missed => ForwardEnd::Missed,
+        Walk::Blocked(reason) => ForwardEnd::Blocked(reason),
     }
 }
 
@@ -142,37 +181,22 @@ pub enum BackwardEnd {
 /// Traces a ray leaving the lens toward the object side (system frame) through mirror and
 /// occluders until it escapes into the world or is absorbed.
 #[inline]
-pub fn backward_path(rig: &Rig, mut ray: Ray) -> BackwardEnd {
-    let mut throughput = 1.0;
-    let mut reflections = 0;
-    let mut last_mirror_xy = Vec2::zeros();
-    loop {
-        match next_hit(rig, &ray, f64::INFINITY, reflections) {
-            None => {
-                return BackwardEnd::Escaped {
-                    ray,
-                    reflections,
-                    last_mirror_xy,
-                    throughput,
-                };
-            }
-            Some(SceneHit::Occluder { index, .. }) => {
-                return BackwardEnd::Blocked(BlockReason::Occluder(index));
-            }
-            Some(SceneHit::Mirror(hit)) => match hit.side {
-                SurfaceSide::Front => {
-                    if reflections == MAX_REFLECTIONS {
-                        return BackwardEnd::Missed;
-                    }
-                    reflections += 1;
-                    throughput *= rig.mirror.reflectance;
-                    last_mirror_xy = hit.point.xy();
-                    ray = Ray::new(hit.point, reflect(&ray.dir, &hit.normal));
-                }
-                SurfaceSide::Back => return BackwardEnd::Blocked(BlockReason::MirrorBack),
-                SurfaceSide::Absorber => return BackwardEnd::Blocked(BlockReason::MirrorAbsorber),
-            },
-        }
+pub fn backward_path(rig: &Rig, ray: Ray) -> BackwardEnd {
+    match walk(rig, ray, |_| f64::INFINITY) {
+        Walk::Leaves {
+            ray,
+            reflections,
+            last_mirror_xy,
+            throughput,
+            ..
+        } => BackwardEnd::Escaped {
+            ray,
+            reflections,
+            last_mirror_xy,
+            throughput,
+        },
+        Walk::Blocked(reason) => BackwardEnd::Blocked(reason),
+        Walk::Missed => BackwardEnd::Missed,
     }
 }
 
