@@ -8,7 +8,8 @@ use jsonschema::error::{TypeKind, ValidationErrorKind};
 use jsonschema::{JsonType, Validator};
 use schemars::generate::SchemaSettings;
 use serde_json::{Map, Value};
-use std::sync::OnceLock;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// The JSON Schema (draft 2020-12) of a scene file. Optional fields are not nullable: an
 /// absent field takes its default.
@@ -607,6 +608,41 @@ pub(crate) fn standalone(root: &Value, node: &Value) -> Value {
     Value::Object(map)
 }
 
+/// A sub-schema made standalone ([`standalone`]) and compiled.
+type SubValidator = Arc<(Value, Result<Validator, String>)>;
+
+/// [`standalone`] and [`compile`] for `node`, done once per sub-schema of the scene schema
+/// and kept: `--set` validates every override's value against its field's sub-schema (a
+/// sweep at every point), and compiling one, with all of the root's `$defs`, costs far more
+/// than validating against it (two thirds of the `overrides` fuzzer's time before this
+/// cache). Keyed by the sub-schema's JSON text; cached only under the scene schema's own
+/// `$defs` (the root itself, or a standalone sub-schema of it, whose nested variants come
+/// here too), which have finitely many sub-schemas; under any other root it compiles anew.
+fn sub_validator(root: &Value, node: &Value) -> SubValidator {
+    let build = || {
+        let schema = standalone(root, node);
+        let validator = compile(&schema);
+        Arc::new((schema, validator))
+    };
+    let scene = schema_value();
+    if !(std::ptr::eq(root, scene) || root.get("$defs") == scene.get("$defs")) {
+        return build();
+    }
+    static CACHE: OnceLock<Mutex<HashMap<String, SubValidator>>> = OnceLock::new();
+    let key = node.to_string();
+    let cache = CACHE.get_or_init(Default::default);
+    // A poisoned lock still holds complete entries (they are inserted whole).
+    if let Some(hit) = cache.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
+        return Arc::clone(hit);
+    }
+    let built = build();
+    cache
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .insert(key, Arc::clone(&built));
+    built
+}
+
 fn sub_validate(
     root: &Value,
     node: &Value,
@@ -618,9 +654,10 @@ fn sub_validate(
     if depth > 16 {
         return;
     }
-    let schema = standalone(root, node);
-    match compile(&schema) {
-        Ok(v) => collect(&schema, &v, value, segs, out, depth + 1),
+    let compiled = sub_validator(root, node);
+    let (schema, validator) = &*compiled;
+    match validator {
+        Ok(v) => collect(schema, v, value, segs, out, depth + 1),
         Err(e) => out.push(Found {
             segs: segs.to_vec(),
             message: format!("internal error: the scene schema does not compile: {e}"),
