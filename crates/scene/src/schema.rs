@@ -282,6 +282,19 @@ pub(crate) fn suggest<'a>(
     word: &str,
     candidates: impl IntoIterator<Item = &'a str>,
 ) -> Option<&'a str> {
+    let candidates: Vec<&str> = candidates.into_iter().collect();
+    // A word longer than `2 l + 4` characters for every candidate's length `l` is farther
+    // from each than the limit below lets through (`d >= |word| - l > |word| / 2`, and
+    // `> 2`), so only the fragment rule can match, at distance 2: the answer is the first
+    // candidate the word contains, without the loop's `|word| l` distances (fuzzed scenes
+    // with keys of kilobytes spent half their time there).
+    let word_chars = word.chars().count();
+    if candidates
+        .iter()
+        .all(|c| word_chars > 2 * c.chars().count() + 4)
+    {
+        return candidates.into_iter().find(|c| word.contains(c));
+    }
     let mut best: Option<(usize, &str)> = None;
     for c in candidates {
         let mut d = edit_distance(word, c);
@@ -724,4 +737,61 @@ pub(crate) fn value_errors(node: &Value, value: &Value) -> Vec<SceneError> {
     let mut found = Vec::new();
     sub_validate(schema_value(), node, value, &[], &mut found, 0);
     finish(found).into_iter().map(|s| s.error).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// `suggest` without its shortcut for long words: the loop alone.
+    fn suggest_by_distances<'a>(word: &str, candidates: &[&'a str]) -> Option<&'a str> {
+        let mut best: Option<(usize, &str)> = None;
+        for &c in candidates {
+            let mut d = edit_distance(word, c);
+            if word.len() >= 3 && (c.contains(word) || word.contains(c)) {
+                d = d.min(2);
+            }
+            if best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, c));
+            }
+        }
+        let (d, c) = best?;
+        let limit = (word.chars().count().max(c.chars().count()) / 2).max(2);
+        (d <= limit).then_some(c)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(4096))]
+        /// The shortcut gives the loop's answer, for words around its threshold: fillers and
+        /// whole candidates strung together, then a few random insertions, deletions and
+        /// substitutions (so that both branches are taken, with words a few edits from a
+        /// candidate that do or do not contain one).
+        #[test]
+        fn suggest_agrees_with_the_distances(
+            candidates in prop::collection::vec("[ab_]{0,6}", 1..5),
+            pieces in prop::collection::vec(("[ab_]{0,5}", any::<bool>(), 0usize..5), 0..6),
+            edits in prop::collection::vec((0u8..3, 0usize..64, prop::sample::select(vec!['a', 'b', '_'])), 0..6),
+        ) {
+            let mut word: Vec<char> = Vec::new();
+            for (filler, take, which) in &pieces {
+                word.extend(filler.chars());
+                if *take {
+                    word.extend(candidates[which % candidates.len()].chars());
+                }
+            }
+            for &(op, at, ch) in &edits {
+                let at = at % (word.len() + 1);
+                match op {
+                    0 => word.insert(at, ch),
+                    1 if at < word.len() => { word.remove(at); }
+                    _ if at < word.len() => word[at] = ch,
+                    _ => {}
+                }
+            }
+            let word: String = word.into_iter().collect();
+            let names: Vec<&str> = candidates.iter().map(String::as_str).collect();
+            prop_assert_eq!(suggest(&word, names.iter().copied()), suggest_by_distances(&word, &names));
+        }
+    }
 }
