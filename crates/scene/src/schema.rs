@@ -295,8 +295,14 @@ pub(crate) fn suggest<'a>(
     {
         return candidates.into_iter().find(|c| word.contains(c));
     }
+    suggest_by_distances(word, &candidates)
+}
+
+/// [`suggest`] without its shortcut for long words: the closest candidate by edit distance
+/// (a fragment counting as distance 2), if within the typo limit.
+fn suggest_by_distances<'a>(word: &str, candidates: &[&'a str]) -> Option<&'a str> {
     let mut best: Option<(usize, &str)> = None;
-    for c in candidates {
+    for &c in candidates {
         let mut d = edit_distance(word, c);
         // A fragment of a longer name ("focal" for "focal_length_mm") is a good guess too.
         if word.len() >= 3 && (c.contains(word) || word.contains(c)) {
@@ -743,23 +749,6 @@ pub(crate) fn value_errors(node: &Value, value: &Value) -> Vec<SceneError> {
 mod tests {
     use super::*;
     use proptest::prelude::*;
-
-    /// `suggest` without its shortcut for long words: the loop alone.
-    fn suggest_by_distances<'a>(word: &str, candidates: &[&'a str]) -> Option<&'a str> {
-        let mut best: Option<(usize, &str)> = None;
-        for &c in candidates {
-            let mut d = edit_distance(word, c);
-            if word.len() >= 3 && (c.contains(word) || word.contains(c)) {
-                d = d.min(2);
-            }
-            if best.is_none_or(|(bd, _)| d < bd) {
-                best = Some((d, c));
-            }
-        }
-        let (d, c) = best?;
-        let limit = (word.chars().count().max(c.chars().count()) / 2).max(2);
-        (d <= limit).then_some(c)
-    }
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(4096))]
