@@ -573,7 +573,7 @@ fn union_errors(
             }),
             Some(Value::String(t)) => match variants.iter().find(|(n, _)| n == t) {
                 Some((_, variant)) => {
-                    sub_validate(root, variant, value, segs, out, depth);
+                    sub_validate(variant, value, segs, out, depth);
                 }
                 None => {
                     let hint = match suggest(t, names.iter().copied()) {
@@ -630,23 +630,19 @@ pub(crate) fn standalone(root: &Value, node: &Value) -> Value {
 /// A sub-schema made standalone ([`standalone`]) and compiled.
 type SubValidator = Arc<(Value, Result<Validator, String>)>;
 
-/// [`standalone`] and [`compile`] for `node`, done once per sub-schema of the scene schema
-/// and kept: `--set` validates every override's value against its field's sub-schema (a
-/// sweep at every point), and compiling one, with all of the root's `$defs`, costs far more
-/// than validating against it (two thirds of the `overrides` fuzzer's time before this
-/// cache). Keyed by the sub-schema's JSON text; cached only under the scene schema's own
-/// `$defs` (the root itself, or a standalone sub-schema of it, whose nested variants come
-/// here too), which have finitely many sub-schemas; under any other root it compiles anew.
-fn sub_validator(root: &Value, node: &Value) -> SubValidator {
+/// [`standalone`] and [`compile`] for `node`, a sub-schema of the scene schema, done once
+/// per sub-schema and kept: `--set` validates every override's value against its field's
+/// sub-schema (a sweep at every point), and compiling one, with all of the scene schema's
+/// `$defs`, costs far more than validating against it (two thirds of the `overrides`
+/// fuzzer's time before this cache). Keyed by the sub-schema's JSON text; the scene schema
+/// has finitely many. Every schema this module validates against is the scene schema or one
+/// made here from it, so all share its `$defs` and `node`'s `$ref`s resolve against them.
+fn sub_validator(node: &Value) -> SubValidator {
     let build = || {
-        let schema = standalone(root, node);
+        let schema = standalone(schema_value(), node);
         let validator = compile(&schema);
         Arc::new((schema, validator))
     };
-    let scene = schema_value();
-    if !(std::ptr::eq(root, scene) || root.get("$defs") == scene.get("$defs")) {
-        return build();
-    }
     static CACHE: OnceLock<Mutex<HashMap<String, SubValidator>>> = OnceLock::new();
     let key = node.to_string();
     let cache = CACHE.get_or_init(Default::default);
@@ -662,18 +658,11 @@ fn sub_validator(root: &Value, node: &Value) -> SubValidator {
     built
 }
 
-fn sub_validate(
-    root: &Value,
-    node: &Value,
-    value: &Value,
-    segs: &[Seg],
-    out: &mut Vec<Found>,
-    depth: usize,
-) {
+fn sub_validate(node: &Value, value: &Value, segs: &[Seg], out: &mut Vec<Found>, depth: usize) {
     if depth > 16 {
         return;
     }
-    let compiled = sub_validator(root, node);
+    let compiled = sub_validator(node);
     let (schema, validator) = &*compiled;
     match validator {
         Ok(v) => collect(schema, v, value, segs, out, depth + 1),
@@ -741,7 +730,7 @@ pub(crate) fn structural_errors(instance: &Value) -> Vec<Structural> {
 /// Validates one value against a sub-schema (for `--set`), with paths relative to it.
 pub(crate) fn value_errors(node: &Value, value: &Value) -> Vec<SceneError> {
     let mut found = Vec::new();
-    sub_validate(schema_value(), node, value, &[], &mut found, 0);
+    sub_validate(node, value, &[], &mut found, 0);
     finish(found).into_iter().map(|s| s.error).collect()
 }
 
