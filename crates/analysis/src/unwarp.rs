@@ -37,7 +37,7 @@ pub use study::{
 use katoptra_optics::math::{azimuth, direction_from_az_el, elevation, wrap_angle};
 use katoptra_optics::world::World;
 use katoptra_optics::{MirrorShape, Ray, Rig, Sensor, Vec2, Vec3};
-use katoptra_trace::path::{BackwardEnd, backward_path};
+use katoptra_trace::path::{PathEnd, backward_path};
 use katoptra_trace::render::Cmj;
 use katoptra_trace::{PathClass, trace_footprint};
 use rayon::prelude::*;
@@ -484,7 +484,7 @@ fn seen_direction(ray: &Ray, distance_mm: f64) -> Vec3 {
 pub fn chief_world_ray(rig: &Rig, pixel: Vec2) -> Option<Ray> {
     let ray = rig.camera.chief_ray(pixel).ok()?;
     match backward_path(rig, ray) {
-        BackwardEnd::Escaped {
+        PathEnd::Leaves {
             ray, reflections, ..
         } if reflections >= 1 => Some(ray),
         _ => None,

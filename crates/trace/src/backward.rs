@@ -5,7 +5,7 @@
 
 use crate::CHUNK_RAYS;
 use crate::fate::{Fate, FateCounts};
-use crate::path::{BackwardEnd, backward_path, camera_reject_fate};
+use crate::path::{PathEnd, backward_path, camera_reject_fate};
 use crate::rng::{Stream, chunk_rng};
 use katoptra_optics::sampling::concentric_disk;
 use katoptra_optics::{Ray, Rig, Vec2};
@@ -60,7 +60,7 @@ pub fn trace_pupil_sample(
             let end = backward_path(rig, ray);
             let fate = end.fate(image_offset_mm);
             match end {
-                BackwardEnd::Escaped {
+                PathEnd::Leaves {
                     ray, throughput, ..
                 } => FootprintSample {
                     fate,

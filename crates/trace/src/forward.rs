@@ -15,7 +15,7 @@
 use crate::CHUNK_RAYS;
 use crate::batch::{ForwardBatch, RayBuffer};
 use crate::fate::{FateCounts, PathClass};
-use crate::path::{ForwardEnd, forward_path};
+use crate::path::{PathEnd, forward_path};
 use crate::rng::{Stream, chunk_rng};
 use katoptra_optics::camera::PupilConstraint;
 use katoptra_optics::sampling::GnomonicChart;
@@ -124,7 +124,7 @@ fn probe(
 ) -> Probe {
     let dir = chart.direction(Vec2::new(x, y));
     match forward_path(rig, Ray::new(*origin, dir)) {
-        ForwardEnd::AtCamera { ray, .. } => {
+        PathEnd::Leaves { ray, .. } => {
             let mut out = [Vec2::zeros(); 3];
             for (slot, constraint) in out.iter_mut().zip(constraints) {
                 let c = compact(constraint.coordinate(&ray)?, constraint.radius());

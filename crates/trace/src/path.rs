@@ -26,12 +26,14 @@ fn next_hit(rig: &Rig, ray: &Ray, t_max: f64, reflections: u32) -> Option<SceneH
     }
 }
 
-/// Where a forward path ends before the camera decides.
+/// Where a path through mirror and occluders ends, in either direction ([`forward_path`],
+/// [`backward_path`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum ForwardEnd {
-    /// The ray reaches the lens plane from the object side; `ray` starts at its last
-    /// interaction (the world point or the last mirror point).
-    AtCamera {
+pub enum PathEnd {
+    /// The ray leaves the mirror and occluders behind: forward, it reaches the lens plane
+    /// from the object side; backward, it escapes into the world. `ray` starts at its last
+    /// interaction (the path's start or the last mirror point).
+    Leaves {
         ray: Ray,
         reflections: u32,
         /// System-frame x and y of the last mirror point (its offset from the axis).
@@ -42,64 +44,57 @@ pub enum ForwardEnd {
     Missed,
 }
 
-/// What a walk through mirror and occluders ([`walk`]) ends in.
-enum Walk {
-    /// No hit before the segment's end `t_end` (infinite: the segment has none).
-    Leaves {
-        ray: Ray,
-        t_end: f64,
-        reflections: u32,
-        last_mirror_xy: Vec2,
-        throughput: f64,
-    },
-    Blocked(BlockReason),
-    Missed,
-}
-
 /// The loop both directions share: follows `ray` (system frame) through mirror reflections
-/// until a segment meets nothing before `segment_end` of it, is absorbed, or has reflected
-/// [`MAX_REFLECTIONS`] times.
+/// until a segment meets nothing before `segment_end` of it (infinity: the segment does not
+/// end), is absorbed, or has reflected [`MAX_REFLECTIONS`] times. With `must_reach_end`, a
+/// segment without an end that meets nothing is a miss (forward: it never reaches the
+/// camera).
 #[inline(always)]
-fn walk(rig: &Rig, mut ray: Ray, segment_end: impl Fn(&Ray) -> f64) -> Walk {
+fn walk(
+    rig: &Rig,
+    mut ray: Ray,
+    segment_end: impl Fn(&Ray) -> f64,
+    must_reach_end: bool,
+) -> PathEnd {
     let mut throughput = 1.0;
     let mut reflections = 0;
     let mut last_mirror_xy = Vec2::zeros();
     loop {
         let t_end = segment_end(&ray);
         match next_hit(rig, &ray, t_end, reflections) {
+            None if must_reach_end && !t_end.is_finite() => return PathEnd::Missed,
             None => {
-                return Walk::Leaves {
+                return PathEnd::Leaves {
                     ray,
-                    t_end,
                     reflections,
                     last_mirror_xy,
                     throughput,
                 };
             }
             Some(SceneHit::Occluder { index, .. }) => {
-                return Walk::Blocked(BlockReason::Occluder(index));
+                return PathEnd::Blocked(BlockReason::Occluder(index));
             }
             Some(SceneHit::Mirror(hit)) => match hit.side {
                 SurfaceSide::Front => {
                     if reflections == MAX_REFLECTIONS {
-                        return Walk::Missed;
+                        return PathEnd::Missed;
                     }
                     reflections += 1;
                     throughput *= rig.mirror.reflectance;
                     last_mirror_xy = hit.point.xy();
                     ray = Ray::new(hit.point, reflect(&ray.dir, &hit.normal));
                 }
-                SurfaceSide::Back => return Walk::Blocked(BlockReason::MirrorBack),
-                SurfaceSide::Absorber => return Walk::Blocked(BlockReason::MirrorAbsorber),
+                SurfaceSide::Back => return PathEnd::Blocked(BlockReason::MirrorBack),
+                SurfaceSide::Absorber => return PathEnd::Blocked(BlockReason::MirrorAbsorber),
             },
         }
     }
 }
 
 /// Traces `ray` (system frame) from a world point until it reaches the lens plane, is
-/// absorbed, or leaves the rig.
+/// absorbed, or leaves the rig (missed).
 #[inline]
-pub fn forward_path(rig: &Rig, ray: Ray) -> ForwardEnd {
+pub fn forward_path(rig: &Rig, ray: Ray) -> PathEnd {
     let lens_z = rig.camera.lens_z_system;
     // Each segment ends where it crosses the lens plane heading for the camera.
     let t_lens = |ray: &Ray| {
@@ -109,47 +104,26 @@ pub fn forward_path(rig: &Rig, ray: Ray) -> ForwardEnd {
             f64::INFINITY
         }
     };
-    match walk(rig, ray, t_lens) {
-        Walk::Leaves {
-            ray,
-            t_end,
-            reflections,
-            last_mirror_xy,
-            throughput,
-        } if t_end.is_finite() => ForwardEnd::AtCamera {
-            ray,
-            reflections,
-            last_mirror_xy,
-            throughput,
-        },
-        Walk::Leaves { .. } | Walk::Missed => ForwardEnd::Missed,
-        Walk::Blocked(reason) => ForwardEnd::Blocked(reason),
-    }
+    walk(rig, ray, t_lens, true)
 }
 
 /// The fate of a forward ray, its sensor hit when it lands, and its throughput
 /// (product of reflectances).
 #[inline]
 pub fn forward_fate(rig: &Rig, ray: Ray) -> (Fate, Option<SensorHit>, f64) {
-    match forward_path(rig, ray) {
-        ForwardEnd::AtCamera {
-            ray,
-            reflections,
-            last_mirror_xy,
-            throughput,
+    let end = forward_path(rig, ray);
+    match end {
+        PathEnd::Leaves {
+            ray, throughput, ..
         } => match rig.camera.accept(&ray) {
             Ok(hit) => {
-                let fate = if reflections == 0 {
-                    Fate::Unreflected
-                } else {
-                    Fate::reflected(last_mirror_xy, rig.camera.sensor.image_offset_mm(hit.pixel))
-                };
+                let fate = end.fate(rig.camera.sensor.image_offset_mm(hit.pixel));
                 (fate, Some(hit), throughput)
             }
             Err(reject) => (camera_reject_fate(reject), None, 0.0),
         },
-        ForwardEnd::Blocked(reason) => (Fate::Blocked(reason), None, 0.0),
-        ForwardEnd::Missed => (Fate::Missed, None, 0.0),
+        PathEnd::Blocked(reason) => (Fate::Blocked(reason), None, 0.0),
+        PathEnd::Missed => (Fate::Missed, None, 0.0),
     }
 }
 
@@ -163,55 +137,26 @@ pub(crate) fn camera_reject_fate(reject: katoptra_optics::CameraReject) -> Fate 
     }
 }
 
-/// Where a backward path ends.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum BackwardEnd {
-    /// The ray leaves the rig into the world; `ray` starts at its last interaction.
-    Escaped {
-        ray: Ray,
-        reflections: u32,
-        /// System-frame x and y of the last mirror point (its offset from the axis).
-        last_mirror_xy: Vec2,
-        throughput: f64,
-    },
-    Blocked(BlockReason),
-    Missed,
-}
-
 /// Traces a ray leaving the lens toward the object side (system frame) through mirror and
 /// occluders until it escapes into the world or is absorbed.
 #[inline]
-pub fn backward_path(rig: &Rig, ray: Ray) -> BackwardEnd {
-    match walk(rig, ray, |_| f64::INFINITY) {
-        Walk::Leaves {
-            ray,
-            reflections,
-            last_mirror_xy,
-            throughput,
-            ..
-        } => BackwardEnd::Escaped {
-            ray,
-            reflections,
-            last_mirror_xy,
-            throughput,
-        },
-        Walk::Blocked(reason) => BackwardEnd::Blocked(reason),
-        Walk::Missed => BackwardEnd::Missed,
-    }
+pub fn backward_path(rig: &Rig, ray: Ray) -> PathEnd {
+    walk(rig, ray, |_| f64::INFINITY, false)
 }
 
-impl BackwardEnd {
+impl PathEnd {
     /// The fate of the path for a sensor point with image offset `image_offset_mm`
-    /// (`Sensor::image_offset_mm`; only its direction matters).
+    /// (`Sensor::image_offset_mm`; only its direction matters), for a forward path the
+    /// camera accepted or any backward path.
     #[inline]
     pub fn fate(&self, image_offset_mm: Vec2) -> Fate {
         match *self {
-            BackwardEnd::Escaped { reflections: 0, .. } => Fate::Unreflected,
-            BackwardEnd::Escaped { last_mirror_xy, .. } => {
+            PathEnd::Leaves { reflections: 0, .. } => Fate::Unreflected,
+            PathEnd::Leaves { last_mirror_xy, .. } => {
                 Fate::reflected(last_mirror_xy, image_offset_mm)
             }
-            BackwardEnd::Blocked(reason) => Fate::Blocked(reason),
-            BackwardEnd::Missed => Fate::Missed,
+            PathEnd::Blocked(reason) => Fate::Blocked(reason),
+            PathEnd::Missed => Fate::Missed,
         }
     }
 }

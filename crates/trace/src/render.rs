@@ -16,7 +16,7 @@
 //! tile's random stream, so they need no storage.
 
 use crate::fate::PathClass;
-use crate::path::{BackwardEnd, backward_path, camera_reject_fate};
+use crate::path::{PathEnd, backward_path, camera_reject_fate};
 use crate::rng::{Stream, chunk_rng};
 use katoptra_optics::sampling::concentric_disk;
 use katoptra_optics::world::{Rgb, World};
@@ -189,7 +189,7 @@ pub fn trace_render_sample(rig: &Rig, world: &World, pixel: Vec2, stop_unit: Vec
     };
     let end = backward_path(rig, ray);
     match end {
-        BackwardEnd::Escaped {
+        PathEnd::Leaves {
             ray, throughput, ..
         } => {
             let class = end.fate(rig.camera.sensor.image_offset_mm(pixel)).class();

@@ -4,7 +4,7 @@ mod common;
 
 use katoptra_optics::math::reflect;
 use katoptra_optics::{Ray, Rig, Vec2, Vec3};
-use katoptra_trace::path::{BackwardEnd, backward_path};
+use katoptra_trace::path::{PathEnd, backward_path};
 use katoptra_trace::{PathClass, trace_footprint, trace_spot};
 
 /// The thin-lens spot of a point source at `p` (system frame) seen directly, by midpoint
@@ -161,7 +161,7 @@ fn offset_pupil_rays_pass_through_the_circle_of_virtual_viewpoints() {
     ] {
         for q in [Vec2::zeros(), Vec2::new(0.6, 0.3), Vec2::new(-0.2, -0.9)] {
             let ray = rig.camera.pupil_ray(Vec2::new(ix, iy), q).unwrap();
-            if let BackwardEnd::Escaped {
+            if let PathEnd::Leaves {
                 ray: out,
                 reflections: 1,
                 last_mirror_xy,

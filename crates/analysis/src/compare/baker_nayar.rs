@@ -32,7 +32,7 @@ use katoptra_optics::math::reflect;
 use katoptra_optics::mirror::QuadricKind;
 use katoptra_optics::sampling::GnomonicChart;
 use katoptra_optics::{MirrorShape, Ray, Rig, Vec2, Vec3};
-use katoptra_trace::path::{ForwardEnd, forward_fate, forward_path};
+use katoptra_trace::path::{PathEnd, forward_fate, forward_path};
 use katoptra_trace::{Fate, PathClass, trace_spot};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -242,7 +242,7 @@ impl RayGrid {
                     return None;
                 }
                 match forward_path(rig, ray) {
-                    ForwardEnd::AtCamera { ray, .. } => Some(ray),
+                    PathEnd::Leaves { ray, .. } => Some(ray),
                     _ => None,
                 }
             })

@@ -19,7 +19,7 @@ use crate::viewpoint::{ViewpointFit, WeightedLine, fit_lines};
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::sampling::concentric_disk;
 use katoptra_optics::{EntrancePupil, MirrorShape, Rig, Vec2, Vec3};
-use katoptra_trace::path::{BackwardEnd, backward_path};
+use katoptra_trace::path::{PathEnd, backward_path};
 use serde::Serialize;
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -103,7 +103,7 @@ fn circle(rig: &Rig) -> Option<(f64, f64, f64)> {
 fn world_line(rig: &Rig, pixel: Vec2, stop: Vec2) -> Option<WeightedLine> {
     let ray = rig.camera.pupil_ray(pixel, stop).ok()?;
     match backward_path(rig, ray) {
-        BackwardEnd::Escaped {
+        PathEnd::Leaves {
             ray,
             reflections,
             throughput,
