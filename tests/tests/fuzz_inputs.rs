@@ -1,6 +1,7 @@
 //! The fuzz targets' bodies (`fuzz/fuzz_targets/common.rs`, docs/reliability.md#fuzzing) on
-//! the committed inputs: the seed inputs of each target and the inputs of the crashes the
-//! fuzzers found. The fuzz crate is outside the workspace; including its bodies here makes
+//! the committed inputs: the seed inputs of each target, the inputs of the crashes the
+//! fuzzers found, and every target's committed corpus (`fuzz/corpus.tar.xz`, unpacked in
+//! memory: about 6,500 inputs in a few seconds). The fuzz crate is outside the workspace; including its bodies here makes
 //! `cargo test` compile them against the current API and run the same checks the fuzzers
 //! run (every outcome a scene that reloads and traces, or an error with messages; nothing
 //! panics).
@@ -56,4 +57,65 @@ fn overrides_target_passes_its_seeds() {
     for path in files(&root().join("fuzz/seeds/overrides"), None) {
         common::overrides(&std::fs::read(&path).unwrap());
     }
+}
+
+/// The entries of `fuzz/corpus.tar.xz` (docs/reliability.md#fuzzing) under `corpus/<target>/`:
+/// every input the fuzzers kept, minimised, as of the last committed round.
+fn corpus(target: &str) -> Vec<(String, Vec<u8>)> {
+    let packed = std::fs::read(root().join("fuzz/corpus.tar.xz")).unwrap();
+    let mut tar_bytes = Vec::new();
+    lzma_rs::xz_decompress(&mut packed.as_slice(), &mut tar_bytes).unwrap();
+    let prefix = format!("corpus/{target}/");
+    let mut archive = tar::Archive::new(tar_bytes.as_slice());
+    let mut out = Vec::new();
+    for entry in archive.entries().unwrap() {
+        let mut entry = entry.unwrap();
+        let name = entry.path().unwrap().to_string_lossy().into_owned();
+        if entry.header().entry_type().is_file() && name.starts_with(&prefix) {
+            let mut data = Vec::new();
+            std::io::Read::read_to_end(&mut entry, &mut data).unwrap();
+            out.push((name, data));
+        }
+    }
+    out
+}
+
+/// Runs `body` on every corpus input of `target` (in parallel) and fails naming each input
+/// it panicked on (the panic messages are printed above). `min_inputs` guards against an
+/// archive that lost a target's corpus.
+fn replay(target: &str, min_inputs: usize, body: fn(&[u8])) {
+    use rayon::prelude::*;
+    let inputs = corpus(target);
+    assert!(
+        inputs.len() >= min_inputs,
+        "fuzz/corpus.tar.xz holds {} inputs for {target}, expected at least {min_inputs}",
+        inputs.len()
+    );
+    let failed: Vec<&str> = inputs
+        .par_iter()
+        .filter(|(_, data)| {
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| body(data))).is_err()
+        })
+        .map(|(name, _)| name.as_str())
+        .collect();
+    assert!(failed.is_empty(), "the {target} body failed on {failed:?}");
+}
+
+// The committed corpora replayed: what the fuzzers once passed stays passing without them.
+// At least half of each count at the time of writing (2026-12-17: scene 3,023, overrides
+// 2,489, mesh 1,019), so a minimisation that shrinks a corpus still passes.
+
+#[test]
+fn scene_target_passes_its_committed_corpus() {
+    replay("scene", 1500, common::scene);
+}
+
+#[test]
+fn overrides_target_passes_its_committed_corpus() {
+    replay("overrides", 1200, common::overrides);
+}
+
+#[test]
+fn mesh_target_passes_its_committed_corpus() {
+    replay("mesh", 500, common::mesh);
 }
