@@ -8,9 +8,11 @@
 //!   `--` (e.g. `cargo xtask bless golden_fig3` to bless one case).
 //!
 //! - `figures`: regenerate `docs/validation.md` and `docs/figures/` (the validation report
-//!   with default settings, made by the release build of `katoptra validate`) and record the
-//!   fingerprint of their inputs in `docs/figures/FINGERPRINT`; the test
-//!   `tests/tests/figures.rs` fails when the scenes or the code change without this.
+//!   with default settings, made by the release build of `katoptra validate`, and
+//!   `docs/figures/compare.json`, the default `katoptra compare` run that `docs/compare.md`
+//!   quotes) and record the fingerprint of their inputs in `docs/figures/FINGERPRINT`; the
+//!   tests in `tests/tests/figures.rs` fail when the scenes or the code change without this,
+//!   and when `docs/compare.md` quotes a number the committed run does not give.
 //!
 //! To add a task, add a [`Task`] variant, its line in [`USAGE`] and its arm in [`run`].
 #![allow(clippy::print_stdout, clippy::print_stderr)]
@@ -25,7 +27,8 @@ tasks:
   bless [FILTER]   regenerate the golden render references in tests/golden/
                    (FILTER selects golden tests by name, e.g. golden_fig3)
   figures          regenerate docs/validation.md and docs/figures/ (katoptra validate,
-                   release build, default settings) and docs/figures/FINGERPRINT
+                   release build, default settings), docs/figures/compare.json (katoptra
+                   compare, default settings) and docs/figures/FINGERPRINT
   help             print this message";
 
 /// A task and its arguments.
@@ -122,6 +125,12 @@ fn figures() -> Result<(), String> {
     validate.current_dir(&root);
     validate.arg("validate").arg("-o").arg(&staging);
     run_command(validate)?;
+    let compare_staging = Path::new("target").join("xtask-compare");
+    let _ = std::fs::remove_dir_all(root.join(&compare_staging));
+    let mut compare = Command::new(root.join("target/release/katoptra"));
+    compare.current_dir(&root);
+    compare.arg("compare").arg("-o").arg(&compare_staging);
+    run_command(compare)?;
     let docs = root.join("docs");
     let fig_dir = docs.join("figures");
     let _ = std::fs::remove_dir_all(&fig_dir);
@@ -133,10 +142,13 @@ fn figures() -> Result<(), String> {
     };
     copy("report.md", &docs.join("validation.md"))?;
     copy("report.json", &fig_dir.join("report.json"))?;
+    let compare_json = compare_staging.join("compare.json");
+    std::fs::copy(root.join(&compare_json), fig_dir.join("compare.json"))
+        .map_err(|e| format!("{}: {e}", compare_json.display()))?;
     std::fs::write(root.join(FINGERPRINT_FILE), format!("{print}\n"))
         .map_err(|e| format!("{FINGERPRINT_FILE}: {e}"))?;
     eprintln!(
-        "xtask: docs/validation.md and docs/figures/ regenerated (fingerprint {print}); review and commit them"
+        "xtask: docs/validation.md and docs/figures/ (with compare.json) regenerated (fingerprint {print}); review docs/compare.md's quotes, and commit them"
     );
     Ok(())
 }
