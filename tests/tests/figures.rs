@@ -245,3 +245,285 @@ fn blockquote(markdown: &str) -> String {
         .collect::<Vec<_>>()
         .join(" ")
 }
+
+/// `token` is `value` as printed with the token's number of decimals.
+fn printed_as(token: &str, value: f64) -> bool {
+    let Ok(printed) = token.parse::<f64>() else {
+        return false;
+    };
+    let decimals = token.split_once('.').map_or(0, |(_, f)| f.len());
+    (printed - value).abs() <= 0.5 * 10f64.powi(-(decimals as i32)) * (1.0 + 1e-9)
+}
+
+/// `docs/unwarping.md` quotes `katoptra unwarp-study --figure12` (its stdout, and numbers
+/// from its JSON). The validation run (`docs/figures/report.json`, under the fingerprint)
+/// runs the same studies with the same settings and seeds, so every quoted number is checked
+/// against it: each number of the quoted stdout against its field, and the prose's numbers
+/// rebuilt with the doc's wording and rounding. Not checked: run times, and the two `katoptra
+/// spot` results the text quotes (a separate command).
+#[test]
+fn unwarping_md_quotes_the_committed_report() {
+    use serde_json::Value;
+    let root = root();
+    let markdown =
+        std::fs::read_to_string(root.join("docs/unwarping.md")).expect("docs/unwarping.md");
+    let report: Value = serde_json::from_str(
+        &std::fs::read_to_string(root.join("docs/figures/report.json")).expect("report.json"),
+    )
+    .expect("report.json parses");
+    let results = &report["results"];
+    let num = |v: &Value, pointer: &str| {
+        v.pointer(pointer)
+            .and_then(Value::as_f64)
+            .unwrap_or_else(|| panic!("report.json: no number at {pointer}"))
+    };
+    let by_scene = |list: &Value, stem: &str| -> Value {
+        list.as_array()
+            .and_then(|l| {
+                l.iter().find(|c| {
+                    c["scene"]
+                        .as_str()
+                        .is_some_and(|s| s.ends_with(&format!("/{stem}.json")))
+                })
+            })
+            .cloned()
+            .unwrap_or_else(|| panic!("report.json: no case for {stem}"))
+    };
+    let mut wrong: Vec<String> = Vec::new();
+
+    // The quoted stdout, line by line.
+    let block = markdown
+        .split("```text\n")
+        .find(|b| b.starts_with("figure9 "))
+        .and_then(|b| b.split("```").next())
+        .expect("docs/unwarping.md quotes the unwarp-study stdout");
+    let mut case = Value::Null;
+    let mut lines = 0;
+    for line in block.lines() {
+        let t: Vec<&str> = line.split_whitespace().collect();
+        let check = |token: &str, value: f64, what: &str| {
+            (!printed_as(token, value))
+                .then(|| format!("{what}: the doc prints {token}, the run gives {value} ({line})"))
+        };
+        if t.first() == Some(&"figure9") {
+            case = by_scene(&results["unwarp"], t[1].trim_end_matches(':'));
+            let focus = case["focus_override"].as_str().unwrap_or_default();
+            if !line.contains(&format!("focus {focus} ")) {
+                wrong.push(format!("focus: the run has {focus} ({line})"));
+            }
+            let rms = line.split("(RMS ").nth(1).and_then(|r| r.split(' ').next());
+            wrong.extend(check(
+                rms.unwrap_or("?"),
+                num(&case, "/reference/vs_grid/rms_px"),
+                "reference RMS",
+            ));
+            lines += 1;
+        } else if let Some(model) = case["models"]
+            .as_array()
+            .and_then(|m| m.iter().find(|m| t.first() == m["key"].as_str().as_ref()))
+        {
+            let columns = [
+                (1, "/dots_found"),
+                (2, "/dots_matched"),
+                (3, "/decoy_matches"),
+                (4, "/image/rms_px"),
+                (5, "/image/rms_deg"),
+                (6, "/image/mse_horizontal_px2"),
+                (7, "/image/mse_vertical_px2"),
+                (9, "/spot_centroids/pairs"),
+                (10, "/spot_centroids/rms_px"),
+                (11, "/spot_centroids/rms_deg"),
+            ];
+            for (i, pointer) in columns {
+                wrong.extend(check(
+                    t.get(i).copied().unwrap_or("?"),
+                    num(model, pointer),
+                    pointer,
+                ));
+            }
+            let rows: Vec<String> = model["rows"]
+                .as_array()
+                .expect("rows")
+                .iter()
+                .map(|r| format!("{}/{} ({})", r["matched"], r["dots"], r["decoy_matches"]))
+                .collect();
+            if !line.ends_with(&rows.join(" ")) {
+                wrong.push(format!("rows: the run has {} ({line})", rows.join(" ")));
+            }
+            lines += 1;
+        } else if t.get(2) == Some(&"elevations") {
+            let m = by_scene(&results["panoramas"]["mirrors"], t[0]);
+            let (lo, hi) = t[3].split_once("..").unwrap_or(("?", "?"));
+            wrong.extend(check(
+                lo,
+                num(&m, "/elevation_range_deg/0"),
+                "elevation from",
+            ));
+            wrong.extend(check(hi, num(&m, "/elevation_range_deg/1"), "elevation to"));
+            wrong.extend(check(t[5], num(&m, "/pixels_per_degree"), "px/deg"));
+            wrong.extend(check(t[7], num(&m, "/resolved_transitions"), "resolved"));
+            let count = m["transitions"].as_array().map_or(0, Vec::len);
+            wrong.extend(check(t[9], count as f64, "boundaries"));
+            wrong.extend(check(t[16], num(&m, "/mean_width_deg"), "mean width"));
+            wrong.extend(check(t[20], num(&m, "/mean_modulation"), "mean modulation"));
+            lines += 1;
+        }
+    }
+    assert_eq!(
+        lines, 10,
+        "the quoted stdout has 2 x (1 + 3) figure9 lines and 2 figure12 rows"
+    );
+
+    // The prose.
+    let fig3 = by_scene(&results["unwarp"], "lin-bajcsy-2001-fig3-dots");
+    let fig2 = by_scene(&results["unwarp"], "lin-bajcsy-2001-fig2-dots");
+    let model = |case: &Value, key: &str| -> Value {
+        case["models"]
+            .as_array()
+            .and_then(|m| m.iter().find(|m| m["key"] == key))
+            .cloned()
+            .unwrap_or_else(|| panic!("report.json: no model {key}"))
+    };
+    let all = |case: &Value, pointer: &str| -> (f64, f64) {
+        ["paper-si", "paper-f", "fitted"]
+            .iter()
+            .map(|k| num(&model(case, k), pointer))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(x), hi.max(x))
+            })
+    };
+    let range = |(lo, hi): (f64, f64), decimals: usize| {
+        let (a, b) = (format!("{lo:.decimals$}"), format!("{hi:.decimals$}"));
+        if a == b { a } else { format!("{a}..{b}") }
+    };
+    let either = |(lo, hi): (f64, f64)| {
+        if lo == hi {
+            format!("{lo}")
+        } else {
+            format!("{lo} or {hi}")
+        }
+    };
+    let si = model(&fig3, "paper-si");
+    // Per-row RMS of the paper-si model's spot errors (rows top first).
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    let mut largest: f64 = 0.0;
+    for dot in si["dots"].as_array().expect("dots") {
+        let row = num(dot, "/row") as usize;
+        let e = num(dot, "/spot_error_deg");
+        rows.resize(rows.len().max(row + 1), Vec::new());
+        rows[row].push(e * e);
+        largest = largest.max(e);
+    }
+    let row_rms: Vec<f64> = rows
+        .iter()
+        .map(|r| (r.iter().sum::<f64>() / r.len() as f64).sqrt())
+        .collect();
+    let lower = row_rms[2..]
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+            (lo.min(x), hi.max(x))
+        });
+    let pf = model(&fig3, "paper-f");
+    let fit2 = model(&fig2, "fitted");
+    let description = |m: &Value| m["description"].as_str().unwrap_or_default().to_string();
+    let expected = [
+        // The fitted models as `katoptra unwarp` describes them (docs/unwarping.md, "Models").
+        description(&model(&fig3, "fitted")),
+        description(&fit2),
+        format!(
+            "within {:.3} px of its analytic projection (RMS {:.3} px, {:.4} deg)",
+            num(&fig3, "/reference/vs_grid/max_error_px"),
+            num(&fig3, "/reference/vs_grid/rms_px"),
+            num(&fig3, "/reference/vs_grid/rms_deg")
+        ),
+        format!(
+            "Only {} of the 45 dots are detected in any model's unwarped view and {} match a \
+             reference dot, against {} decoy match",
+            either(all(&fig3, "/dots_found")),
+            either(all(&fig3, "/dots_matched")),
+            either(all(&fig3, "/decoy_matches"))
+        ),
+        format!(
+            "The detector finds {} components per view, of which {} are larger than a grid cell \
+             allows (pieces of the bands) and {} smaller than a quarter dot",
+            either(all(&fig3, "/components")),
+            either(all(&fig3, "/rejected/too_large")),
+            either(all(&fig3, "/rejected/too_small"))
+        ),
+        format!(
+            "The {} px ({} deg) RMS over {} pairs",
+            range(all(&fig3, "/image/rms_px"), 1),
+            range(all(&fig3, "/image/rms_deg"), 2),
+            either(all(&fig3, "/image/pairs"))
+        ),
+        format!(
+            "land {:.2} px RMS ({:.3} deg) from the true directions with `paper-si` and {:.2} px \
+             ({:.3} deg) with `paper-f` and `fitted`",
+            num(&si, "/spot_centroids/rms_px"),
+            num(&si, "/spot_centroids/rms_deg"),
+            num(&pf, "/spot_centroids/rms_px"),
+            num(&pf, "/spot_centroids/rms_deg")
+        ),
+        format!(
+            "(MSE h {} px^2, MSE v {} px^2",
+            range(all(&fig3, "/spot_centroids/mse_horizontal_px2"), 2),
+            range(all(&fig3, "/spot_centroids/mse_vertical_px2"), 2)
+        ),
+        format!(
+            "per-row RMS {:.2} deg there, {:.2} deg in the second row and {} deg in the three \
+             lower rows",
+            row_rms[0],
+            row_rms[1],
+            range(lower, 2)
+        ),
+        format!("(largest error {largest:.2} deg)"),
+        format!("The three models agree to {:.4} deg", {
+            let (lo, hi) = all(&fig3, "/spot_centroids/rms_deg");
+            hi - lo
+        }),
+        format!(
+            "(mean azimuth concentration {:.3})",
+            num(&fit2, "/model/mean_azimuth_concentration")
+        ),
+        format!(
+            "(fit residual RMS {:.2} deg, azimuth residual RMS {:.1} deg)",
+            num(&fit2, "/model/elevation_rms_residual_deg"),
+            num(&fit2, "/model/azimuth_rms_residual_deg")
+        ),
+        format!(
+            "the spot centroids are {:.1} deg (Eq. 2) and {:.1} deg (fit) RMS from the true directions",
+            num(&model(&fig2, "paper-si"), "/spot_centroids/rms_deg"),
+            num(&fit2, "/spot_centroids/rms_deg")
+        ),
+        format!(
+            "Eq. 2's two views give {} and {} matches against {} and {} decoy matches",
+            num(&model(&fig2, "paper-si"), "/dots_matched"),
+            num(&model(&fig2, "paper-f"), "/dots_matched"),
+            num(&model(&fig2, "paper-si"), "/decoy_matches"),
+            num(&model(&fig2, "paper-f"), "/decoy_matches")
+        ),
+        format!(
+            "the fitted model's {} matches ({} decoy)",
+            num(&fit2, "/dots_matched"),
+            num(&fit2, "/decoy_matches")
+        ),
+        format!(
+            "which gives {:.2} deg RMS over 45 dots for the Figure 3 rig (the paper: 0.5 deg), {} \
+             deg outside the two innermost rows",
+            num(&si, "/spot_centroids/rms_deg"),
+            range(lower, 2)
+        ),
+    ];
+    let prose = markdown.split_whitespace().collect::<Vec<_>>().join(" ");
+    wrong.extend(
+        expected
+            .into_iter()
+            .filter(|e| !prose.contains(e.as_str()))
+            .map(|e| format!("the prose lacks: {e}")),
+    );
+    assert!(
+        wrong.is_empty(),
+        "docs/unwarping.md does not quote the committed report (docs/figures/report.json):\n{}",
+        wrong.join("\n")
+    );
+}
