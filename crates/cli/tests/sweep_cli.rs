@@ -573,3 +573,47 @@ fn a_rows_seed_reproduces_its_spot_with_katoptra_spot() {
     let s: serde_json::Value = serde_json::from_slice(&spot.stdout).unwrap();
     assert_eq!(s["classes"]["direct"]["rms_px"], row["spot_rms_px"]);
 }
+
+/// docs/sweeps.md's example, run as written (`-o` into a temporary folder): the CSV it writes
+/// is the one the page shows, byte for byte (a sweep depends on its command and seed only).
+/// Byte-identical holds on one platform (docs/reliability.md, "Where results stop being
+/// bit-identical"); the page was made on x86-64 Linux.
+#[test]
+#[cfg_attr(
+    not(all(target_arch = "x86_64", target_os = "linux")),
+    ignore = "the page's CSV was made on x86-64 Linux; another libm may change last bits"
+)]
+fn the_docs_example_writes_the_csv_the_docs_show() {
+    let doc = std::fs::read_to_string(root().join("docs/sweeps.md")).unwrap();
+    let block = doc
+        .split("```console\n$ katoptra sweep ")
+        .nth(1)
+        .and_then(|b| b.split("```").next())
+        .expect("docs/sweeps.md has a console example of katoptra sweep");
+    let (command, shown) = block
+        .split_once("$ cat ")
+        .expect("the example shows the CSV");
+    let (file, shown) = shown.split_once('\n').unwrap();
+    let mut args = vec!["sweep".to_string()];
+    args.extend(
+        command
+            .replace("\\\n", " ")
+            .split_whitespace()
+            .map(String::from),
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out_at = args
+        .iter()
+        .position(|a| a == "-o")
+        .expect("the example has -o")
+        + 1;
+    assert_eq!(args[out_at], file, "the example cats the file it writes");
+    args[out_at] = path_str(&dir.path().join(file));
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    ok(&katoptra(&refs));
+    let written = std::fs::read_to_string(dir.path().join(file)).unwrap();
+    assert_eq!(
+        written, shown,
+        "docs/sweeps.md shows a different CSV from what its command writes now"
+    );
+}
