@@ -119,32 +119,31 @@ fn figures() -> Result<(), String> {
     let mut build = cargo();
     build.args(["build", "--release", "--locked", "--bin", "katoptra"]);
     run_command(build)?;
-    let staging = Path::new("target").join("xtask-figures");
-    let _ = std::fs::remove_dir_all(root.join(&staging));
-    let mut validate = Command::new(root.join("target/release/katoptra"));
-    validate.current_dir(&root);
-    validate.arg("validate").arg("-o").arg(&staging);
-    run_command(validate)?;
-    let compare_staging = Path::new("target").join("xtask-compare");
-    let _ = std::fs::remove_dir_all(root.join(&compare_staging));
-    let mut compare = Command::new(root.join("target/release/katoptra"));
-    compare.current_dir(&root);
-    compare.arg("compare").arg("-o").arg(&compare_staging);
-    run_command(compare)?;
+    // Runs `katoptra <command> -o target/<staging>` from the root into a fresh folder, and
+    // returns the folder. The path stays relative: the reports record their command.
+    let run_into = |command: &str, staging: &str| -> Result<PathBuf, String> {
+        let staging = Path::new("target").join(staging);
+        let _ = std::fs::remove_dir_all(root.join(&staging));
+        let mut katoptra = Command::new(root.join("target/release/katoptra"));
+        katoptra.current_dir(&root);
+        katoptra.arg(command).arg("-o").arg(&staging);
+        run_command(katoptra)?;
+        Ok(root.join(staging))
+    };
+    let validated = run_into("validate", "xtask-figures")?;
+    let compared = run_into("compare", "xtask-compare")?;
     let docs = root.join("docs");
     let fig_dir = docs.join("figures");
     let _ = std::fs::remove_dir_all(&fig_dir);
-    copy_dir(&root.join(&staging).join("figures"), &fig_dir)?;
-    let copy = |from: &str, to: &Path| {
-        std::fs::copy(root.join(&staging).join(from), to)
+    copy_dir(&validated.join("figures"), &fig_dir)?;
+    let copy = |from: PathBuf, to: PathBuf| {
+        std::fs::copy(&from, to)
             .map(|_| ())
-            .map_err(|e| format!("{from}: {e}"))
+            .map_err(|e| format!("{}: {e}", from.display()))
     };
-    copy("report.md", &docs.join("validation.md"))?;
-    copy("report.json", &fig_dir.join("report.json"))?;
-    let compare_json = compare_staging.join("compare.json");
-    std::fs::copy(root.join(&compare_json), fig_dir.join("compare.json"))
-        .map_err(|e| format!("{}: {e}", compare_json.display()))?;
+    copy(validated.join("report.md"), docs.join("validation.md"))?;
+    copy(validated.join("report.json"), fig_dir.join("report.json"))?;
+    copy(compared.join("compare.json"), fig_dir.join("compare.json"))?;
     std::fs::write(root.join(FINGERPRINT_FILE), format!("{print}\n"))
         .map_err(|e| format!("{FINGERPRINT_FILE}: {e}"))?;
     eprintln!(
