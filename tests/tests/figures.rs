@@ -5,6 +5,7 @@
 use katoptra_tests::fingerprint::{FINGERPRINT_FILE, fingerprint, inputs};
 
 use katoptra_tests::repo_root as root;
+use serde_json::Value;
 
 #[test]
 fn committed_figures_match_the_scenes_and_code() {
@@ -67,15 +68,9 @@ fn fingerprint_changes_with_an_input() {
 /// one the doc lacks is reported (with what it should say).
 #[test]
 fn compare_md_quotes_the_committed_compare_run() {
-    use serde_json::Value;
-    let root = root();
-    let doc = std::fs::read_to_string(root.join("docs/compare.md")).expect("docs/compare.md");
-    let doc = doc.split_whitespace().collect::<Vec<_>>().join(" ");
-    let run: Value = serde_json::from_str(
-        &std::fs::read_to_string(root.join("docs/figures/compare.json"))
-            .expect("docs/figures/compare.json: run `cargo xtask figures`"),
-    )
-    .expect("compare.json parses");
+    let markdown = read("docs/compare.md");
+    let doc = one_line(&markdown);
+    let run = committed_run("compare.json");
     // The default run: no flags but the output directory (and the seed it records).
     let command = run["meta"]["command"].as_str().unwrap_or_default();
     let words: Vec<&str> = command.split_whitespace().collect();
@@ -84,17 +79,7 @@ fn compare_md_quotes_the_committed_compare_run() {
         "docs/figures/compare.json is not the default run: {command:?}"
     );
     let results = &run["results"];
-    let num = |v: &Value, pointer: &str| {
-        v.pointer(pointer)
-            .and_then(Value::as_f64)
-            .unwrap_or_else(|| panic!("compare.json: no number at {pointer}"))
-    };
-    let rig = |slug: &str| {
-        results["mirrors"]["mirrors"]
-            .as_array()
-            .and_then(|m| m.iter().find(|r| r["slug"] == slug))
-            .unwrap_or_else(|| panic!("compare.json: no mirror {slug}"))
-    };
+    let rig = |slug: &str| element(&results["mirrors"]["mirrors"], slug, |r| r["slug"] == slug);
     let in_words = |n: usize| match n {
         1 => "one".to_string(),
         2 => "two".to_string(),
@@ -107,7 +92,7 @@ fn compare_md_quotes_the_committed_compare_run() {
         "lin-bajcsy-2001-fig11-hyperboloid",
         "lin-bajcsy-2001-fig11-paraboloid",
     ]
-    .map(|s| num(rig(s), "/locus/rms_mm"))
+    .map(|s| number(rig(s), "/locus/rms_mm"))
     .into_iter()
     .fold(0.0, f64::max);
     expected.push(format!(
@@ -116,12 +101,12 @@ fn compare_md_quotes_the_committed_compare_run() {
     ));
     expected.push(format!(
         "the sphere a {:.1} mm one, the Figure 3 cone {:.2} mm",
-        num(rig("compare-sphere"), "/locus/rms_mm"),
-        num(rig("lin-bajcsy-2001-fig3"), "/locus/rms_mm")
+        number(rig("compare-sphere"), "/locus/rms_mm"),
+        number(rig("lin-bajcsy-2001-fig3"), "/locus/rms_mm")
     ));
     let fig2 = rig("lin-bajcsy-2001-fig2");
     // The focus scan ends at 10^6 mm (docs/compare.md, "Best focus").
-    let focus = num(fig2, "/best_focus/focus_distance_mm");
+    let focus = number(fig2, "/best_focus/focus_distance_mm");
     expected.push(if focus > 0.99e6 {
         "its best single focus is at infinity".into()
     } else {
@@ -131,7 +116,7 @@ fn compare_md_quotes_the_committed_compare_run() {
         .as_array()
         .expect("blur")
         .iter()
-        .map(|b| num(b, "/rms_px"))
+        .map(|b| number(b, "/rms_px"))
         .collect();
     let to_ten = |x: f64| (x / 10.0).round() * 10.0;
     expected.push(format!(
@@ -152,9 +137,9 @@ fn compare_md_quotes_the_committed_compare_run() {
         .as_array()
         .expect("samples")
         .iter()
-        .map(|s| num(s, "/union_area_mm2"))
+        .map(|s| number(s, "/union_area_mm2"))
         .fold(0.0, f64::max);
-    let smallest = num(bn, "/best/union_area_mm2");
+    let smallest = number(bn, "/best/union_area_mm2");
     expected.push(format!(
         "the area never reaches zero (minimum {smallest:.3} mm^2, {:.1e} of the scan's largest): {}",
         smallest / largest,
@@ -162,12 +147,12 @@ fn compare_md_quotes_the_committed_compare_run() {
     ));
     expected.push(format!(
         "best focus at v = {:.1} mm, inside their 1.05-1.2 m: {}",
-        num(bn, "/best/focus_distance_mm"),
+        number(bn, "/best/focus_distance_mm"),
         verdict(2)
     ));
     expected.push(format!(
         "much less than the {:.1} m path: {}",
-        num(bn, "/path_length_mm") / 1000.0,
+        number(bn, "/path_length_mm") / 1000.0,
         verdict(3)
     ));
     expected.push(format!("two minima: {}", verdict(1)));
@@ -177,25 +162,25 @@ fn compare_md_quotes_the_committed_compare_run() {
     ));
     expected.push(format!(
         "(hull {:.4} against {:.4} mm^2)",
-        num(bn, "/monte_carlo_hull_area_mm2"),
-        num(bn, "/best/hull_area_mm2")
+        number(bn, "/monte_carlo_hull_area_mm2"),
+        number(bn, "/best/hull_area_mm2")
     ));
 
     // Hicks and Perline.
     let hp = &results["hicks_perline"];
     expected.push(format!(
         "Traced and closed form agree to {:.0e} relative",
-        num(hp, "/max_relative_difference")
+        number(hp, "/max_relative_difference")
     ));
     expected.push(format!(
         "from the horizon to the axis the density falls by {:.1}% (horizon over axis {:.2})",
-        100.0 * num(hp, "/hemisphere/traced"),
-        num(hp, "/horizon_to_axis_ratio")
+        100.0 * number(hp, "/hemisphere/traced"),
+        number(hp, "/horizon_to_axis_ratio")
     ));
     expected.push(format!(
         "Over the rig's whole view (rim at {:.1} deg) it falls by {:.0}%",
-        num(hp, "/full_view/elevation_range_deg/0"),
-        100.0 * num(hp, "/full_view/traced")
+        number(hp, "/full_view/elevation_range_deg/0"),
+        100.0 * number(hp, "/full_view/traced")
     ));
 
     let mut missing: Vec<String> = expected
@@ -205,7 +190,7 @@ fn compare_md_quotes_the_committed_compare_run() {
 
     // The builder's sentence, quoted with elisions: every piece between them is in the
     // sentence of the rig the quote starts with.
-    let quote = blockquote(&std::fs::read_to_string(root.join("docs/compare.md")).unwrap());
+    let quote = blockquote(&markdown);
     let sentences: Vec<&str> = results["tolerances"]["rigs"]
         .as_array()
         .expect("rigs")
@@ -240,10 +225,37 @@ fn blockquote(markdown: &str) -> String {
         .lines()
         .filter_map(|l| l.strip_prefix("> "))
         .collect();
-    text.join(" ")
-        .split_whitespace()
-        .collect::<Vec<_>>()
-        .join(" ")
+    one_line(&text.join(" "))
+}
+
+/// `text` with every run of whitespace made one space (Markdown wraps lines anywhere).
+fn one_line(text: &str) -> String {
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// A file of the repository, as text.
+fn read(path: &str) -> String {
+    std::fs::read_to_string(root().join(path)).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+/// A committed run's JSON, `docs/figures/<name>` (written by `cargo xtask figures`).
+fn committed_run(name: &str) -> Value {
+    serde_json::from_str(&read(&format!("docs/figures/{name}")))
+        .unwrap_or_else(|e| panic!("docs/figures/{name}: {e}; run `cargo xtask figures`"))
+}
+
+/// The number at `pointer` in a committed run's JSON.
+fn number(v: &Value, pointer: &str) -> f64 {
+    v.pointer(pointer)
+        .and_then(Value::as_f64)
+        .unwrap_or_else(|| panic!("no number at {pointer}"))
+}
+
+/// The element of the JSON array `list` that `is` picks (`what` names it in the failure).
+fn element<'a>(list: &'a Value, what: &str, is: impl Fn(&Value) -> bool) -> &'a Value {
+    list.as_array()
+        .and_then(|l| l.iter().find(|v| is(v)))
+        .unwrap_or_else(|| panic!("no {what} in the committed run"))
 }
 
 /// `token` is `value` as printed with the token's number of decimals.
@@ -263,31 +275,15 @@ fn printed_as(token: &str, value: f64) -> bool {
 /// spot` results the text quotes (a separate command).
 #[test]
 fn unwarping_md_quotes_the_committed_report() {
-    use serde_json::Value;
-    let root = root();
-    let markdown =
-        std::fs::read_to_string(root.join("docs/unwarping.md")).expect("docs/unwarping.md");
-    let report: Value = serde_json::from_str(
-        &std::fs::read_to_string(root.join("docs/figures/report.json")).expect("report.json"),
-    )
-    .expect("report.json parses");
+    let markdown = read("docs/unwarping.md");
+    let report = committed_run("report.json");
     let results = &report["results"];
-    let num = |v: &Value, pointer: &str| {
-        v.pointer(pointer)
-            .and_then(Value::as_f64)
-            .unwrap_or_else(|| panic!("report.json: no number at {pointer}"))
-    };
     let by_scene = |list: &Value, stem: &str| -> Value {
-        list.as_array()
-            .and_then(|l| {
-                l.iter().find(|c| {
-                    c["scene"]
-                        .as_str()
-                        .is_some_and(|s| s.ends_with(&format!("/{stem}.json")))
-                })
-            })
-            .cloned()
-            .unwrap_or_else(|| panic!("report.json: no case for {stem}"))
+        let file = format!("/{stem}.json");
+        element(list, stem, |c| {
+            c["scene"].as_str().is_some_and(|s| s.ends_with(&file))
+        })
+        .clone()
     };
     let mut wrong: Vec<String> = Vec::new();
 
@@ -314,7 +310,7 @@ fn unwarping_md_quotes_the_committed_report() {
             let rms = line.split("(RMS ").nth(1).and_then(|r| r.split(' ').next());
             wrong.extend(check(
                 rms.unwrap_or("?"),
-                num(&case, "/reference/vs_grid/rms_px"),
+                number(&case, "/reference/vs_grid/rms_px"),
                 "reference RMS",
             ));
             lines += 1;
@@ -337,7 +333,7 @@ fn unwarping_md_quotes_the_committed_report() {
             for (i, pointer) in columns {
                 wrong.extend(check(
                     t.get(i).copied().unwrap_or("?"),
-                    num(model, pointer),
+                    number(model, pointer),
                     pointer,
                 ));
             }
@@ -356,16 +352,24 @@ fn unwarping_md_quotes_the_committed_report() {
             let (lo, hi) = t[3].split_once("..").unwrap_or(("?", "?"));
             wrong.extend(check(
                 lo,
-                num(&m, "/elevation_range_deg/0"),
+                number(&m, "/elevation_range_deg/0"),
                 "elevation from",
             ));
-            wrong.extend(check(hi, num(&m, "/elevation_range_deg/1"), "elevation to"));
-            wrong.extend(check(t[5], num(&m, "/pixels_per_degree"), "px/deg"));
-            wrong.extend(check(t[7], num(&m, "/resolved_transitions"), "resolved"));
+            wrong.extend(check(
+                hi,
+                number(&m, "/elevation_range_deg/1"),
+                "elevation to",
+            ));
+            wrong.extend(check(t[5], number(&m, "/pixels_per_degree"), "px/deg"));
+            wrong.extend(check(t[7], number(&m, "/resolved_transitions"), "resolved"));
             let count = m["transitions"].as_array().map_or(0, Vec::len);
             wrong.extend(check(t[9], count as f64, "boundaries"));
-            wrong.extend(check(t[16], num(&m, "/mean_width_deg"), "mean width"));
-            wrong.extend(check(t[20], num(&m, "/mean_modulation"), "mean modulation"));
+            wrong.extend(check(t[16], number(&m, "/mean_width_deg"), "mean width"));
+            wrong.extend(check(
+                t[20],
+                number(&m, "/mean_modulation"),
+                "mean modulation",
+            ));
             lines += 1;
         }
     }
@@ -378,16 +382,12 @@ fn unwarping_md_quotes_the_committed_report() {
     let fig3 = by_scene(&results["unwarp"], "lin-bajcsy-2001-fig3-dots");
     let fig2 = by_scene(&results["unwarp"], "lin-bajcsy-2001-fig2-dots");
     let model = |case: &Value, key: &str| -> Value {
-        case["models"]
-            .as_array()
-            .and_then(|m| m.iter().find(|m| m["key"] == key))
-            .cloned()
-            .unwrap_or_else(|| panic!("report.json: no model {key}"))
+        element(&case["models"], key, |m| m["key"] == key).clone()
     };
     let all = |case: &Value, pointer: &str| -> (f64, f64) {
         ["paper-si", "paper-f", "fitted"]
             .iter()
-            .map(|k| num(&model(case, k), pointer))
+            .map(|k| number(&model(case, k), pointer))
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
                 (lo.min(x), hi.max(x))
             })
@@ -408,8 +408,8 @@ fn unwarping_md_quotes_the_committed_report() {
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut largest: f64 = 0.0;
     for dot in si["dots"].as_array().expect("dots") {
-        let row = num(dot, "/row") as usize;
-        let e = num(dot, "/spot_error_deg");
+        let row = number(dot, "/row") as usize;
+        let e = number(dot, "/spot_error_deg");
         rows.resize(rows.len().max(row + 1), Vec::new());
         rows[row].push(e * e);
         largest = largest.max(e);
@@ -432,9 +432,9 @@ fn unwarping_md_quotes_the_committed_report() {
         description(&fit2),
         format!(
             "within {:.3} px of its analytic projection (RMS {:.3} px, {:.4} deg)",
-            num(&fig3, "/reference/vs_grid/max_error_px"),
-            num(&fig3, "/reference/vs_grid/rms_px"),
-            num(&fig3, "/reference/vs_grid/rms_deg")
+            number(&fig3, "/reference/vs_grid/max_error_px"),
+            number(&fig3, "/reference/vs_grid/rms_px"),
+            number(&fig3, "/reference/vs_grid/rms_deg")
         ),
         format!(
             "Only {} of the 45 dots are detected in any model's unwarped view and {} match a \
@@ -459,10 +459,10 @@ fn unwarping_md_quotes_the_committed_report() {
         format!(
             "land {:.2} px RMS ({:.3} deg) from the true directions with `paper-si` and {:.2} px \
              ({:.3} deg) with `paper-f` and `fitted`",
-            num(&si, "/spot_centroids/rms_px"),
-            num(&si, "/spot_centroids/rms_deg"),
-            num(&pf, "/spot_centroids/rms_px"),
-            num(&pf, "/spot_centroids/rms_deg")
+            number(&si, "/spot_centroids/rms_px"),
+            number(&si, "/spot_centroids/rms_deg"),
+            number(&pf, "/spot_centroids/rms_px"),
+            number(&pf, "/spot_centroids/rms_deg")
         ),
         format!(
             "(MSE h {} px^2, MSE v {} px^2",
@@ -483,38 +483,38 @@ fn unwarping_md_quotes_the_committed_report() {
         }),
         format!(
             "(mean azimuth concentration {:.3})",
-            num(&fit2, "/model/mean_azimuth_concentration")
+            number(&fit2, "/model/mean_azimuth_concentration")
         ),
         format!(
             "(fit residual RMS {:.2} deg, azimuth residual RMS {:.1} deg)",
-            num(&fit2, "/model/elevation_rms_residual_deg"),
-            num(&fit2, "/model/azimuth_rms_residual_deg")
+            number(&fit2, "/model/elevation_rms_residual_deg"),
+            number(&fit2, "/model/azimuth_rms_residual_deg")
         ),
         format!(
             "the spot centroids are {:.1} deg (Eq. 2) and {:.1} deg (fit) RMS from the true directions",
-            num(&model(&fig2, "paper-si"), "/spot_centroids/rms_deg"),
-            num(&fit2, "/spot_centroids/rms_deg")
+            number(&model(&fig2, "paper-si"), "/spot_centroids/rms_deg"),
+            number(&fit2, "/spot_centroids/rms_deg")
         ),
         format!(
             "Eq. 2's two views give {} and {} matches against {} and {} decoy matches",
-            num(&model(&fig2, "paper-si"), "/dots_matched"),
-            num(&model(&fig2, "paper-f"), "/dots_matched"),
-            num(&model(&fig2, "paper-si"), "/decoy_matches"),
-            num(&model(&fig2, "paper-f"), "/decoy_matches")
+            number(&model(&fig2, "paper-si"), "/dots_matched"),
+            number(&model(&fig2, "paper-f"), "/dots_matched"),
+            number(&model(&fig2, "paper-si"), "/decoy_matches"),
+            number(&model(&fig2, "paper-f"), "/decoy_matches")
         ),
         format!(
             "the fitted model's {} matches ({} decoy)",
-            num(&fit2, "/dots_matched"),
-            num(&fit2, "/decoy_matches")
+            number(&fit2, "/dots_matched"),
+            number(&fit2, "/decoy_matches")
         ),
         format!(
             "which gives {:.2} deg RMS over 45 dots for the Figure 3 rig (the paper: 0.5 deg), {} \
              deg outside the two innermost rows",
-            num(&si, "/spot_centroids/rms_deg"),
+            number(&si, "/spot_centroids/rms_deg"),
             range(lower, 2)
         ),
     ];
-    let prose = markdown.split_whitespace().collect::<Vec<_>>().join(" ");
+    let prose = one_line(&markdown);
     wrong.extend(
         expected
             .into_iter()
