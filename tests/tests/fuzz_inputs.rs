@@ -59,25 +59,37 @@ fn overrides_target_passes_its_seeds() {
     }
 }
 
-/// The entries of `fuzz/corpus.tar.xz` (docs/reliability.md#fuzzing) under `corpus/<target>/`:
-/// every input the fuzzers kept, minimised, as of the last committed round.
-fn corpus(target: &str) -> Vec<(String, Vec<u8>)> {
-    let packed = std::fs::read(root().join("fuzz/corpus.tar.xz")).unwrap();
-    let mut tar_bytes = Vec::new();
-    lzma_rs::xz_decompress(&mut packed.as_slice(), &mut tar_bytes).unwrap();
-    let prefix = format!("corpus/{target}/");
-    let mut archive = tar::Archive::new(tar_bytes.as_slice());
-    let mut out = Vec::new();
-    for entry in archive.entries().unwrap() {
-        let mut entry = entry.unwrap();
-        let name = entry.path().unwrap().to_string_lossy().into_owned();
-        if entry.header().entry_type().is_file() && name.starts_with(&prefix) {
-            let mut data = Vec::new();
-            std::io::Read::read_to_end(&mut entry, &mut data).unwrap();
-            out.push((name, data));
+/// Every file of `fuzz/corpus.tar.xz` (docs/reliability.md#fuzzing), unpacked once for all
+/// the tests of this binary: the inputs the fuzzers kept, minimised, as of the last
+/// committed round, named `corpus/<target>/<hash>`.
+fn archive() -> &'static [(String, Vec<u8>)] {
+    static FILES: std::sync::OnceLock<Vec<(String, Vec<u8>)>> = std::sync::OnceLock::new();
+    FILES.get_or_init(|| {
+        let packed = std::fs::read(root().join("fuzz/corpus.tar.xz")).unwrap();
+        let mut tar_bytes = Vec::new();
+        lzma_rs::xz_decompress(&mut packed.as_slice(), &mut tar_bytes).unwrap();
+        let mut archive = tar::Archive::new(tar_bytes.as_slice());
+        let mut out = Vec::new();
+        for entry in archive.entries().unwrap() {
+            let mut entry = entry.unwrap();
+            let name = entry.path().unwrap().to_string_lossy().into_owned();
+            if entry.header().entry_type().is_file() {
+                let mut data = Vec::new();
+                std::io::Read::read_to_end(&mut entry, &mut data).unwrap();
+                out.push((name, data));
+            }
         }
-    }
-    out
+        out
+    })
+}
+
+/// The committed corpus of `target`: the archive's files under `corpus/<target>/`.
+fn corpus(target: &str) -> Vec<&'static (String, Vec<u8>)> {
+    let prefix = format!("corpus/{target}/");
+    archive()
+        .iter()
+        .filter(|(name, _)| name.starts_with(&prefix))
+        .collect()
 }
 
 /// Runs `body` on every corpus input of `target` (in parallel) and fails naming each input
