@@ -18,6 +18,80 @@ use std::ops::{Add, BitAnd, BitAndAssign, BitOr, BitOrAssign, Div, Mul, Neg, Not
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Lanes<const N: usize>(pub [f64; N]);
 
+/// How a kernel picks lanes by a mask: generic so that one kernel source serves every
+/// copy. LLVM turns [`Lanes::select`]'s loop into a `vblendvpd` only some of the time; where
+/// it does not (selects between constants, long chains) it branches lane by lane, so the
+/// AVX2 copy says `vblendvpd` itself ([`Avx2`]; docs/performance.md, "Changes measured").
+pub trait Blend: Copy {
+    /// `if_true` where `mask` is true (sign bit set), `if_false` elsewhere.
+    fn select<const N: usize>(
+        self,
+        mask: Lanes<N>,
+        if_true: Lanes<N>,
+        if_false: Lanes<N>,
+    ) -> Lanes<N>;
+}
+
+/// [`Lanes::select`] as written, for any target.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Portable;
+
+impl Blend for Portable {
+    #[inline(always)]
+    fn select<const N: usize>(
+        self,
+        mask: Lanes<N>,
+        if_true: Lanes<N>,
+        if_false: Lanes<N>,
+    ) -> Lanes<N> {
+        mask.select(if_true, if_false)
+    }
+}
+
+/// Proof that this CPU has AVX2 and FMA: only [`Avx2::detect`] makes one.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy, Debug)]
+pub struct Avx2(());
+
+#[cfg(target_arch = "x86_64")]
+impl Avx2 {
+    pub fn detect() -> Option<Self> {
+        (std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma"))
+            .then_some(Avx2(()))
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Blend for Avx2 {
+    /// `vblendvpd` for 4 lanes (which decides by the sign bit, as [`Lanes::select`] does:
+    /// the same lanes are picked), the portable select otherwise.
+    #[inline(always)]
+    fn select<const N: usize>(
+        self,
+        mask: Lanes<N>,
+        if_true: Lanes<N>,
+        if_false: Lanes<N>,
+    ) -> Lanes<N> {
+        if N != 4 {
+            return mask.select(if_true, if_false);
+        }
+        use std::arch::x86_64::{_mm256_blendv_pd, _mm256_loadu_pd, _mm256_storeu_pd};
+        let mut r = [0.0; N];
+        // The second `unsafe` of the workspace (after `ConeChain::forward`'s call).
+        #[allow(unsafe_code)]
+        // SAFETY: `self` exists, so the CPU has AVX (`Avx2::detect`); each pointer is to
+        // an `[f64; N]` with `N == 4`, the 4 f64 that `_mm256_loadu_pd` reads and
+        // `_mm256_storeu_pd` writes (no alignment required).
+        unsafe {
+            let m = _mm256_loadu_pd(mask.0.as_ptr());
+            let t = _mm256_loadu_pd(if_true.0.as_ptr());
+            let f = _mm256_loadu_pd(if_false.0.as_ptr());
+            _mm256_storeu_pd(r.as_mut_ptr(), _mm256_blendv_pd(f, t, m));
+        }
+        Lanes(r)
+    }
+}
+
 const TRUE: f64 = f64::from_bits(u64::MAX);
 
 impl<const N: usize> Lanes<N> {
@@ -233,5 +307,39 @@ mod tests {
         assert_eq!(m.select(a, b).0[0], 1.5);
         assert_eq!(m.select(a, b).0[3], -2.0);
         assert_eq!((!m & a.simd_eq(a)).to_bitmask(), 0b1010);
+    }
+
+    /// `vblendvpd` picks by the sign bit, as `Lanes::select` does, whatever the other bits
+    /// of the mask lane: every sign and low-bit pattern, against the portable select.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_select_picks_the_lanes_the_portable_select_picks() {
+        let Some(avx2) = Avx2::detect() else {
+            return;
+        };
+        let t = L::new([1.0, 2.0, f64::NAN, -0.0]);
+        let f = L::new([-1.0, f64::INFINITY, 3.0, 0.0]);
+        let patterns = [
+            0,
+            1,
+            u64::MAX >> 1,
+            1 << 63,
+            u64::MAX,
+            0x8000_0000_0000_0001,
+        ];
+        for p in 0..patterns.len().pow(4) {
+            let lane = |l: usize| {
+                f64::from_bits(patterns[p / patterns.len().pow(l as u32) % patterns.len()])
+            };
+            let mask = L::new([lane(0), lane(1), lane(2), lane(3)]);
+            let (a, b) = (avx2.select(mask, t, f), Portable.select(mask, t, f));
+            for i in 0..4 {
+                assert_eq!(
+                    a.0[i].to_bits(),
+                    b.0[i].to_bits(),
+                    "mask {mask:?}, lane {i}"
+                );
+            }
+        }
     }
 }

@@ -14,7 +14,9 @@
 //! (`Mirror::reflects_at_most_once`, docs/physics.md#mirrors, "One reflection").
 
 use crate::camera::Camera;
-use crate::lanes::Lanes;
+#[cfg(target_arch = "x86_64")]
+use crate::lanes::Avx2;
+use crate::lanes::{Blend, Lanes, Portable};
 use crate::mirror::{Cone, MirrorGeometry, MirrorShape, T_EPSILON};
 use crate::rig::Rig;
 use nalgebra::Isometry3;
@@ -262,7 +264,7 @@ impl ConeChain {
     /// refinement test, for a packet. Undecided where a tolerance test of the general path
     /// could go either way.
     #[inline(always)]
-    fn cone_hit(&self, o: [V; 3], d: [V; 3], t_max: V) -> Hit {
+    fn cone_hit<B: Blend>(&self, blend: B, o: [V; 3], d: [V; 3], t_max: V) -> Hit {
         let [ox, oy, oz] = o;
         let [dx, dy, dz] = d;
         let zero = V::ZERO;
@@ -283,7 +285,7 @@ impl ConeChain {
         // `q == 0` with `a != 0` is the double root `(0, 0)` of `solve_half_quadratic`
         // (`q / a` is then 0 and `c / q` NaN, which no test below accepts).
         let solvable = real & (q.simd_ne(zero) | a.simd_ne(zero));
-        let t1 = t0 + a.simd_ne(zero).select(q / a, inf);
+        let t1 = t0 + blend.select(a.simd_ne(zero), q / a, inf);
         let t2 = t0 + c / q;
         let z1 = oz + t1 * dz;
         let ok1 = solvable
@@ -291,14 +293,14 @@ impl ConeChain {
             & t1.simd_lt(t_max)
             & z1.simd_ge(z_tip)
             & z1.simd_le(z_base);
-        let mut best_t = ok1.select(t1, t_max);
+        let mut best_t = blend.select(ok1, t1, t_max);
         let z2 = oz + t2 * dz;
         let ok2 = solvable
             & t2.simd_gt(t_eps)
             & t2.simd_lt(best_t)
             & z2.simd_ge(z_tip)
             & z2.simd_le(z_base);
-        best_t = ok2.select(t2, best_t);
+        best_t = blend.select(ok2, t2, best_t);
         let mut lateral = ok1 | ok2;
         // The sharp tip's closest-approach test: undecided when it could succeed.
         let o_l1 = l1(ox, oy, oz);
@@ -331,7 +333,7 @@ impl ConeChain {
                 & t_f.simd_gt(t_eps)
                 & t_f.simd_lt(best_t)
                 & (xf * xf + yf * yf).simd_le(r_tip * r_tip);
-            best_t = ok.select(t_f, best_t);
+            best_t = blend.select(ok, t_f, best_t);
             absorber |= ok;
             lateral &= !ok;
         }
@@ -342,7 +344,7 @@ impl ConeChain {
             & t_b.simd_gt(t_eps)
             & t_b.simd_lt(best_t)
             & (xb * xb + yb * yb).simd_le(r_base * r_base);
-        best_t = ok.select(t_b, best_t);
+        best_t = blend.select(ok, t_b, best_t);
         absorber |= ok;
         lateral &= !ok;
         let (px, py, pz) = (ox + dx * best_t, oy + dy * best_t, oz + dz * best_t);
@@ -355,10 +357,10 @@ impl ConeChain {
         let ny_l = py * s_n;
         let nz_l = splat(-self.sin_b);
         let facing = (dx * nx_l + dy * ny_l + dz * nz_l).simd_lt(zero);
-        let face_nz = dz.simd_gt(zero).select(splat(-1.0), splat(1.0));
-        let nx = lateral.select(nx_l, zero);
-        let ny = lateral.select(ny_l, zero);
-        let nz = lateral.select(nz_l, face_nz);
+        let face_nz = blend.select(dz.simd_gt(zero), splat(-1.0), splat(1.0));
+        let nx = blend.select(lateral, nx_l, zero);
+        let ny = blend.select(lateral, ny_l, zero);
+        let nz = blend.select(lateral, nz_l, face_nz);
         // `Mirror::intersect` refines hits more than REFINE_DISTANCE_MM away.
         let any_hit = lateral | absorber;
         undecided |= any_hit & (best_t * d_l1).simd_gt(splat(0.99 * REFINE_DISTANCE_MM));
@@ -378,37 +380,43 @@ impl ConeChain {
 
     /// `t_lens` of `forward_path`: where a ray heading for the camera meets the lens plane.
     #[inline(always)]
-    fn t_lens(&self, oz: V, dz: V) -> V {
+    fn t_lens<B: Blend>(&self, blend: B, oz: V, dz: V) -> V {
         let lens_z = splat(self.lens_z);
-        (dz.simd_lt(V::ZERO) & oz.simd_gt(lens_z)).select((lens_z - oz) / dz, splat(f64::INFINITY))
+        blend.select(
+            dz.simd_lt(V::ZERO) & oz.simd_gt(lens_z),
+            (lens_z - oz) / dz,
+            splat(f64::INFINITY),
+        )
     }
 
     /// One packet; see [`Self::forward`]. Returns the status codes (as f64), the reflected
     /// and ghost masks and the pixel, sensor and lens points.
     #[inline(always)]
-    fn forward_packet(&self, o: [V; 3], d: [V; 3]) -> (V, V, V, [V; 6]) {
+    fn forward_packet<B: Blend>(&self, blend: B, o: [V; 3], d: [V; 3]) -> (V, V, V, [V; 6]) {
         let [ox, oy, oz] = o;
         let [dx, dy, dz] = d;
         let zero = V::ZERO;
         let inf = splat(f64::INFINITY);
-        let code = |s: ChainStatus| splat(s as u8 as f64);
+        // The codes as the bits of `f64` lanes (tiny subnormals): only selected, never
+        // computed with, and turned into bytes by truncating their bits.
+        let code = |s: ChainStatus| splat(f64::from_bits(u64::from(s as u8)));
         // First segment: world point to the mirror or the lens plane.
-        let t_lens1 = self.t_lens(oz, dz);
-        let h = self.cone_hit(o, d, t_lens1);
+        let t_lens1 = self.t_lens(blend, oz, dz);
+        let h = self.cone_hit(blend, o, d, t_lens1);
         let dn = dx * h.nx + dy * h.ny + dz * h.nz;
         let s2 = splat(2.0) * dn;
         let (rx, ry, rz) = (dx - h.nx * s2, dy - h.ny * s2, dz - h.nz * s2);
         // Second segment, after a front reflection: the lens plane (the cone cannot be met
         // again).
-        let t_lens2 = self.t_lens(h.pz, rz);
+        let t_lens2 = self.t_lens(blend, h.pz, rz);
         let front = h.front;
-        let cox = front.select(h.px, ox);
-        let coy = front.select(h.py, oy);
-        let coz = front.select(h.pz, oz);
-        let cdx = front.select(rx, dx);
-        let cdy = front.select(ry, dy);
-        let cdz = front.select(rz, dz);
-        let t_cam = front.select(t_lens2, t_lens1);
+        let cox = blend.select(front, h.px, ox);
+        let coy = blend.select(front, h.py, oy);
+        let coz = blend.select(front, h.pz, oz);
+        let cdx = blend.select(front, rx, dx);
+        let cdy = blend.select(front, ry, dy);
+        let cdz = blend.select(front, rz, dz);
+        let t_cam = blend.select(front, t_lens2, t_lens1);
         // `Camera::accept`.
         let o_z = coz - splat(self.lens_z);
         let cam_missed = cdz.simd_ge(zero) | o_z.simd_le(zero);
@@ -448,22 +456,32 @@ impl ConeChain {
             & pix_y.simd_lt(splat(self.y_max));
         let rim = p2.simd_gt(splat(self.lens_r2));
         let rim_code = if z_s > 0.0 {
-            passes_front_stop.select(code(ChainStatus::LensRim), code(ChainStatus::CameraMissed))
+            blend.select(
+                passes_front_stop,
+                code(ChainStatus::LensRim),
+                code(ChainStatus::CameraMissed),
+            )
         } else {
             code(ChainStatus::CameraMissed)
         };
         // The camera's verdict, in `accept`'s order of tests.
-        let mut cam = on_grid.select(code(ChainStatus::Landed), code(ChainStatus::OffSensor));
-        cam = (!passes_front_stop | blocked_behind).select(code(ChainStatus::Stop), cam);
-        cam = rim.select(rim_code, cam);
-        cam = cam_missed.select(code(ChainStatus::CameraMissed), cam);
+        let mut cam = blend.select(
+            on_grid,
+            code(ChainStatus::Landed),
+            code(ChainStatus::OffSensor),
+        );
+        cam = blend.select(
+            !passes_front_stop | blocked_behind,
+            code(ChainStatus::Stop),
+            cam,
+        );
+        cam = blend.select(rim, rim_code, cam);
+        cam = blend.select(cam_missed, code(ChainStatus::CameraMissed), cam);
         // The path's verdict before the camera.
-        let mut status = t_cam
-            .simd_eq(inf)
-            .select(code(ChainStatus::PathMissed), cam);
-        status = h.absorber.select(code(ChainStatus::MirrorAbsorber), status);
-        status = h.back.select(code(ChainStatus::MirrorBack), status);
-        status = h.undecided.select(code(ChainStatus::Fallback), status);
+        let mut status = blend.select(t_cam.simd_eq(inf), code(ChainStatus::PathMissed), cam);
+        status = blend.select(h.absorber, code(ChainStatus::MirrorAbsorber), status);
+        status = blend.select(h.back, code(ChainStatus::MirrorBack), status);
+        status = blend.select(h.undecided, code(ChainStatus::Fallback), status);
         // `Fate::reflected`: ghost unless `m . o >= 0`, with the image offset
         // `o = (pixel - c) pitch` (`Sensor::image_offset_mm`, the same bits).
         let o_x = (pix_x - splat(self.c_x)) * splat(self.pitch_x);
@@ -482,14 +500,13 @@ impl ConeChain {
     /// copy the test machine runs against the general path, ray by ray).
     pub fn forward(&self, rays: RaySlices<'_>, out: &mut ChainOutput) {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // The one `unsafe` of the workspace: calling a function compiled for CPU
-            // features the baseline target lacks.
+        if let Some(avx2) = Avx2::detect() {
+            // One of the workspace's two `unsafe`s (the other is `Avx2::select`): calling a
+            // function compiled for CPU features the baseline target lacks.
             #[allow(unsafe_code)]
-            // SAFETY: the CPU has AVX2 and FMA, detected at run time just above.
+            // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.
             unsafe {
-                self.forward_avx2(rays, out);
+                self.forward_avx2(avx2, rays, out);
             }
             return;
         }
@@ -499,14 +516,19 @@ impl ConeChain {
     /// [`Self::forward`] for CPUs with AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    fn forward_avx2(&self, rays: RaySlices<'_>, out: &mut ChainOutput) {
-        self.forward_portable(rays, out);
+    fn forward_avx2(&self, avx2: Avx2, rays: RaySlices<'_>, out: &mut ChainOutput) {
+        self.forward_with(avx2, rays, out);
     }
 
     /// [`Self::forward`] compiled for the target the crate is compiled for, whatever the CPU
     /// (public so that tests can compare it with the copy `forward` dispatches to).
-    #[inline(always)]
     pub fn forward_portable(&self, rays: RaySlices<'_>, out: &mut ChainOutput) {
+        self.forward_with(Portable, rays, out);
+    }
+
+    /// The loop of both copies, over packets, with `blend`'s selects.
+    #[inline(always)]
+    fn forward_with<B: Blend>(&self, blend: B, rays: RaySlices<'_>, out: &mut ChainOutput) {
         let n = rays.len();
         if out.len() < n {
             out.resize(n);
@@ -536,13 +558,14 @@ impl ConeChain {
         let mut i = 0;
         while i < full {
             let (st, refl, gh, vals) = self.forward_packet(
+                blend,
                 [load(ox, i), load(oy, i), load(oz, i)],
                 [load(dx, i), load(dy, i), load(dz, i)],
             );
             let st = st.to_array();
             let (refl, gh) = (refl.to_bitmask(), gh.to_bitmask());
             for l in 0..LANES {
-                status[i + l] = st[l] as u8;
+                status[i + l] = st[l].to_bits() as u8;
                 reflected[i + l] = ((refl >> l) & 1) as u8;
                 ghost[i + l] = ((gh >> l) & 1) as u8;
             }
@@ -560,6 +583,7 @@ impl ConeChain {
             let idx = |l: usize| (i + l).min(n - 1);
             let load = |v: &[f64]| V::new([v[idx(0)], v[idx(1)], v[idx(2)], v[idx(3)]]);
             let (st, refl, gh, vals) = self.forward_packet(
+                blend,
                 [load(ox), load(oy), load(oz)],
                 [load(dx), load(dy), load(dz)],
             );
@@ -568,7 +592,7 @@ impl ConeChain {
             let vals = vals.map(|v| v.to_array());
             for l in 0..n - i {
                 let j = i + l;
-                status[j] = st[l] as u8;
+                status[j] = st[l].to_bits() as u8;
                 reflected[j] = ((refl >> l) & 1) as u8;
                 ghost[j] = ((gh >> l) & 1) as u8;
                 pixel_x[j] = vals[0][l];

@@ -233,15 +233,19 @@ pub fn trace_range_packet(
         rays: n as u64,
         ..ChainSummary::default()
     };
-    for i in 0..n {
-        let status = out.status[i];
+    // Zipped slices of one length: no bounds check per ray.
+    let landed = out.status[..n]
+        .iter()
+        .zip(&out.reflected[..n])
+        .zip(&out.ghost[..n])
+        .zip(out.pixel_x[..n].iter().zip(&out.pixel_y[..n]));
+    for (i, (((&status, &refl), &ghost), (&px, &py))) in landed.enumerate() {
         if status == ChainStatus::Landed as u8 {
-            let (px, py) = (out.pixel_x[i], out.pixel_y[i]);
             s.landed += 1;
             s.sum_px += px;
             s.sum_py += py;
             // Without branches: reflected and ghost are 0 or 1.
-            let (refl, ghost) = (u64::from(out.reflected[i]), u64::from(out.ghost[i]));
+            let (refl, ghost) = (u64::from(refl), u64::from(ghost));
             s.ghost += refl & ghost;
             s.direct += refl & (1 - ghost);
         } else if status == ChainStatus::Fallback as u8 {
