@@ -1,56 +1,121 @@
 //! `N` f64 lanes with element-wise IEEE-754 arithmetic, the vector type of the packet
 //! kernel (`packet.rs`).
 //!
-//! Written as plain loops over `[f64; N]` rather than with a SIMD crate's types so that the
-//! compiler vectorises them for whatever target features the calling function is compiled
-//! with: SSE2 in the portable kernel, 256-bit AVX2 in the copy `ConeChain::forward`
-//! dispatches to at run time (a crate such as `wide` picks its instructions once, from the
-//! crate's compile-time target). Every operation is the correctly rounded IEEE one of its
-//! scalar counterpart, lane by lane, so a lane gets the bits the one-ray code gets.
+//! A [`Lanes`] carries an [`Isa`] token that says how its operations are carried out:
+//! - [`Portable`]: plain loops over `[f64; N]`, which the compiler vectorises for whatever
+//!   target features the calling function is compiled with (SSE2 in the portable kernel);
+//! - [`Avx2`]: for 4 lanes, the 256-bit AVX instructions themselves (`vaddpd`, `vcmppd`,
+//!   `vblendvpd`, ...). Left to LLVM's vectoriser, the same loops in the AVX2 copy of the
+//!   kernel came out partly as lane extractions, scalar operations and a branch per lane
+//!   (docs/performance.md, "Changes measured"). Only [`Avx2::detect`] makes the token, so
+//!   a value that executes AVX instructions exists only on a CPU that has them.
+//!
+//! Every operation is the correctly rounded IEEE one of its scalar counterpart, lane by
+//! lane, whatever the token, so a lane gets the bits the one-ray code gets
+//! (`tests::avx2_operations_give_the_portable_bits`).
 //!
 //! Masks are lanes whose bits are all ones (true) or all zeros (false), as the comparison
-//! instructions produce them; `&`, `|`, `!` work on the bits.
+//! instructions produce them; `&`, `|`, `!` work on the bits, and selects go by the sign bit.
 // Index loops over a constant `N`: the shape the loop and SLP vectorisers handle best.
 #![allow(clippy::needless_range_loop)]
 
 use std::ops::{Add, BitAnd, BitAndAssign, BitOr, BitOrAssign, Div, Mul, Neg, Not, Sub};
 
+/// `N` lanes and the token of the instruction set that computes with them.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Lanes<const N: usize>(pub [f64; N]);
+pub struct Lanes<const N: usize, I = Portable>(pub [f64; N], pub I);
 
-/// How a kernel picks lanes by a mask: generic so that one kernel source serves every
-/// copy. LLVM turns [`Lanes::select`]'s loop into a `vblendvpd` only some of the time; where
-/// it does not (selects between constants, long chains) it branches lane by lane, so the
-/// AVX2 copy says `vblendvpd` itself ([`Avx2`]; docs/performance.md, "Changes measured").
-pub trait Blend: Copy {
-    /// `if_true` where `mask` is true (sign bit set), `if_false` elsewhere.
-    fn select<const N: usize>(
-        self,
-        mask: Lanes<N>,
-        if_true: Lanes<N>,
-        if_false: Lanes<N>,
-    ) -> Lanes<N>;
+/// The lane-wise operations of [`Lanes`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Op {
+    Add,
+    Sub,
+    Mul,
+    Div,
+    And,
+    Or,
+    Xor,
+    Lt,
+    Le,
+    Gt,
+    Ge,
+    Eq,
+    /// True where the lanes differ or either is NaN (IEEE `!=`).
+    Ne,
 }
 
-/// [`Lanes::select`] as written, for any target.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct Portable;
+const TRUE: f64 = f64::from_bits(u64::MAX);
 
-impl Blend for Portable {
+/// How the operations of [`Lanes`] are carried out. The provided methods are the
+/// portable loops; an instruction set overrides those it does better, with the same bits.
+pub trait Isa: Copy + std::fmt::Debug {
+    /// `a op b`, lane by lane; comparisons give all-ones (true) or zero lanes.
     #[inline(always)]
-    fn select<const N: usize>(
-        self,
-        mask: Lanes<N>,
-        if_true: Lanes<N>,
-        if_false: Lanes<N>,
-    ) -> Lanes<N> {
-        mask.select(if_true, if_false)
+    fn binary<const N: usize>(self, op: Op, a: [f64; N], b: [f64; N]) -> [f64; N] {
+        let mut r = [0.0; N];
+        let bits =
+            |f: fn(u64, u64) -> u64, x: f64, y: f64| f64::from_bits(f(x.to_bits(), y.to_bits()));
+        let mask = |m: bool| if m { TRUE } else { 0.0 };
+        for i in 0..N {
+            let (x, y) = (a[i], b[i]);
+            r[i] = match op {
+                Op::Add => x + y,
+                Op::Sub => x - y,
+                Op::Mul => x * y,
+                Op::Div => x / y,
+                Op::And => bits(|p, q| p & q, x, y),
+                Op::Or => bits(|p, q| p | q, x, y),
+                Op::Xor => bits(|p, q| p ^ q, x, y),
+                Op::Lt => mask(x < y),
+                Op::Le => mask(x <= y),
+                Op::Gt => mask(x > y),
+                Op::Ge => mask(x >= y),
+                Op::Eq => mask(x == y),
+                Op::Ne => mask(x != y),
+            };
+        }
+        r
+    }
+
+    /// Correctly rounded square roots (IEEE-754 `squareRoot`).
+    #[inline(always)]
+    fn sqrt<const N: usize>(self, a: [f64; N]) -> [f64; N] {
+        a.map(f64::sqrt)
+    }
+
+    /// `t` where `m`'s sign bit is set, else `f` (as a blend instruction decides; the same
+    /// as a bitwise blend for masks, whose bits are all equal).
+    #[inline(always)]
+    fn blend<const N: usize>(self, m: [f64; N], t: [f64; N], f: [f64; N]) -> [f64; N] {
+        let mut r = f;
+        for i in 0..N {
+            if (m[i].to_bits() as i64) < 0 {
+                r[i] = t[i];
+            }
+        }
+        r
+    }
+
+    /// Bit `l` set where lane `l`'s sign bit is.
+    #[inline(always)]
+    fn sign_bits<const N: usize>(self, a: [f64; N]) -> u32 {
+        let mut m = 0;
+        for (l, x) in a.iter().enumerate() {
+            m |= ((x.to_bits() >> 63) as u32) << l;
+        }
+        m
     }
 }
 
+/// The portable loops, for any target.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Portable;
+
+impl Isa for Portable {}
+
 /// Proof that this CPU has AVX2 and FMA: only [`Avx2::detect`] makes one.
 #[cfg(target_arch = "x86_64")]
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Avx2(());
 
 #[cfg(target_arch = "x86_64")]
@@ -61,126 +126,174 @@ impl Avx2 {
     }
 }
 
+/// The 256-bit instructions on 4 lanes (`N == 4`; any other `N` takes the portable loops).
+/// The workspace's second `unsafe` (after `ConeChain::forward`'s call of its AVX2 copy).
 #[cfg(target_arch = "x86_64")]
-impl Blend for Avx2 {
-    /// `vblendvpd` for 4 lanes (which decides by the sign bit, as [`Lanes::select`] does:
-    /// the same lanes are picked), the portable select otherwise.
+#[allow(unsafe_code)]
+mod avx {
+    use super::{Avx2, Isa, Op, Portable};
+    use std::arch::x86_64::*;
+
+    // SAFETY (every `unsafe` block of this module): only `Avx2`'s methods reach it, and an
+    // `Avx2` exists only where `Avx2::detect` found AVX2 (which implies AVX), so the CPU
+    // has every instruction used here; `load` and `store` (which take the token too) touch exactly the 4 f64 of an
+    // `[f64; N]` with `N == 4` (asserted; `N` is a constant, so the assertion folds away),
+    // unaligned accesses being allowed; the other intrinsics take and return values only.
+
     #[inline(always)]
-    fn select<const N: usize>(
-        self,
-        mask: Lanes<N>,
-        if_true: Lanes<N>,
-        if_false: Lanes<N>,
-    ) -> Lanes<N> {
-        if N != 4 {
-            return mask.select(if_true, if_false);
-        }
-        use std::arch::x86_64::{_mm256_blendv_pd, _mm256_loadu_pd, _mm256_storeu_pd};
+    fn load<const N: usize>(_: Avx2, a: &[f64; N]) -> __m256d {
+        assert!(N == 4);
+        unsafe { _mm256_loadu_pd(a.as_ptr()) }
+    }
+
+    #[inline(always)]
+    fn store<const N: usize>(_: Avx2, x: __m256d) -> [f64; N] {
+        assert!(N == 4);
         let mut r = [0.0; N];
-        // The second `unsafe` of the workspace (after `ConeChain::forward`'s call).
-        #[allow(unsafe_code)]
-        // SAFETY: `self` exists, so the CPU has AVX (`Avx2::detect`); each pointer is to
-        // an `[f64; N]` with `N == 4`, the 4 f64 that `_mm256_loadu_pd` reads and
-        // `_mm256_storeu_pd` writes (no alignment required).
-        unsafe {
-            let m = _mm256_loadu_pd(mask.0.as_ptr());
-            let t = _mm256_loadu_pd(if_true.0.as_ptr());
-            let f = _mm256_loadu_pd(if_false.0.as_ptr());
-            _mm256_storeu_pd(r.as_mut_ptr(), _mm256_blendv_pd(f, t, m));
+        unsafe { _mm256_storeu_pd(r.as_mut_ptr(), x) };
+        r
+    }
+
+    impl Isa for Avx2 {
+        /// The comparisons' predicates are the ordered, quiet ones of Rust's `<`, `<=`,
+        /// `>`, `>=`, `==` (false with a NaN) and the unordered one of `!=`.
+        #[inline(always)]
+        fn binary<const N: usize>(self, op: Op, a: [f64; N], b: [f64; N]) -> [f64; N] {
+            if N != 4 {
+                return Portable.binary(op, a, b);
+            }
+            let (x, y) = (load(self, &a), load(self, &b));
+            store(self, unsafe {
+                match op {
+                    Op::Add => _mm256_add_pd(x, y),
+                    Op::Sub => _mm256_sub_pd(x, y),
+                    Op::Mul => _mm256_mul_pd(x, y),
+                    Op::Div => _mm256_div_pd(x, y),
+                    Op::And => _mm256_and_pd(x, y),
+                    Op::Or => _mm256_or_pd(x, y),
+                    Op::Xor => _mm256_xor_pd(x, y),
+                    Op::Lt => _mm256_cmp_pd::<_CMP_LT_OQ>(x, y),
+                    Op::Le => _mm256_cmp_pd::<_CMP_LE_OQ>(x, y),
+                    Op::Gt => _mm256_cmp_pd::<_CMP_GT_OQ>(x, y),
+                    Op::Ge => _mm256_cmp_pd::<_CMP_GE_OQ>(x, y),
+                    Op::Eq => _mm256_cmp_pd::<_CMP_EQ_OQ>(x, y),
+                    Op::Ne => _mm256_cmp_pd::<_CMP_NEQ_UQ>(x, y),
+                }
+            })
         }
-        Lanes(r)
+
+        #[inline(always)]
+        fn sqrt<const N: usize>(self, a: [f64; N]) -> [f64; N] {
+            if N != 4 {
+                return Portable.sqrt(a);
+            }
+            store(self, unsafe { _mm256_sqrt_pd(load(self, &a)) })
+        }
+
+        /// `vblendvpd`, which decides by the sign bit.
+        #[inline(always)]
+        fn blend<const N: usize>(self, m: [f64; N], t: [f64; N], f: [f64; N]) -> [f64; N] {
+            if N != 4 {
+                return Portable.blend(m, t, f);
+            }
+            store(self, unsafe {
+                _mm256_blendv_pd(load(self, &f), load(self, &t), load(self, &m))
+            })
+        }
+
+        #[inline(always)]
+        fn sign_bits<const N: usize>(self, a: [f64; N]) -> u32 {
+            if N != 4 {
+                return Portable.sign_bits(a);
+            }
+            unsafe { _mm256_movemask_pd(load(self, &a)) as u32 }
+        }
     }
 }
 
-const TRUE: f64 = f64::from_bits(u64::MAX);
-
-impl<const N: usize> Lanes<N> {
-    pub const ZERO: Self = Self([0.0; N]);
+impl<const N: usize> Lanes<N, Portable> {
+    pub const ZERO: Self = Self([0.0; N], Portable);
 
     #[inline(always)]
     pub fn new(v: [f64; N]) -> Self {
-        Self(v)
+        Self(v, Portable)
     }
 
     #[inline(always)]
     pub fn splat(x: f64) -> Self {
-        Self([x; N])
+        Self([x; N], Portable)
+    }
+}
+
+impl<const N: usize, I: Isa> Lanes<N, I> {
+    #[inline(always)]
+    pub fn new_in(isa: I, v: [f64; N]) -> Self {
+        Self(v, isa)
     }
 
     #[inline(always)]
-    fn map(self, f: impl Fn(f64) -> f64) -> Self {
-        let mut r = self.0;
-        for x in &mut r {
-            *x = f(*x);
-        }
-        Self(r)
+    pub fn splat_in(isa: I, x: f64) -> Self {
+        Self([x; N], isa)
+    }
+
+    /// `x` in every lane, computed with `self`'s instruction set.
+    #[inline(always)]
+    pub fn splat_like(self, x: f64) -> Self {
+        Self([x; N], self.1)
     }
 
     #[inline(always)]
-    fn zip(self, o: Self, f: impl Fn(f64, f64) -> f64) -> Self {
-        let mut r = self.0;
-        for i in 0..N {
-            r[i] = f(r[i], o.0[i]);
-        }
-        Self(r)
+    fn op(self, op: Op, o: Self) -> Self {
+        Self(self.1.binary(op, self.0, o.0), self.1)
     }
 
-    #[inline(always)]
-    fn bits(self, o: Self, f: impl Fn(u64, u64) -> u64) -> Self {
-        self.zip(o, |a, b| f64::from_bits(f(a.to_bits(), b.to_bits())))
-    }
-
-    #[inline(always)]
-    fn mask(self, o: Self, f: impl Fn(f64, f64) -> bool) -> Self {
-        self.zip(o, |a, b| if f(a, b) { TRUE } else { 0.0 })
-    }
-
+    /// `|x|`: the sign bit cleared, which is what `f64::abs` does.
     #[inline(always)]
     pub fn abs(self) -> Self {
-        self.map(f64::abs)
+        self & self.splat_like(f64::from_bits(!(1 << 63)))
     }
 
     /// Correctly rounded square root (IEEE-754 `squareRoot`), lane by lane.
     #[inline(always)]
     pub fn sqrt(self) -> Self {
-        self.map(f64::sqrt)
+        Self(self.1.sqrt(self.0), self.1)
     }
 
-    /// Mask: finite lanes.
+    /// Mask: finite lanes (`|x| < inf`, false for NaN).
     #[inline(always)]
     pub fn is_finite(self) -> Self {
-        self.map(|x| if x.is_finite() { TRUE } else { 0.0 })
+        self.abs().simd_lt(self.splat_like(f64::INFINITY))
     }
 
     #[inline(always)]
     pub fn simd_lt(self, o: Self) -> Self {
-        self.mask(o, |a, b| a < b)
+        self.op(Op::Lt, o)
     }
 
     #[inline(always)]
     pub fn simd_le(self, o: Self) -> Self {
-        self.mask(o, |a, b| a <= b)
+        self.op(Op::Le, o)
     }
 
     #[inline(always)]
     pub fn simd_gt(self, o: Self) -> Self {
-        self.mask(o, |a, b| a > b)
+        self.op(Op::Gt, o)
     }
 
     #[inline(always)]
     pub fn simd_ge(self, o: Self) -> Self {
-        self.mask(o, |a, b| a >= b)
+        self.op(Op::Ge, o)
     }
 
     #[inline(always)]
     pub fn simd_eq(self, o: Self) -> Self {
-        self.mask(o, |a, b| a == b)
+        self.op(Op::Eq, o)
     }
 
     /// Mask: lanes not equal (true where either is NaN, as IEEE `!=`).
     #[inline(always)]
     pub fn simd_ne(self, o: Self) -> Self {
-        self.mask(o, |a, b| a != b)
+        self.op(Op::Ne, o)
     }
 
     /// `self` as a mask: `if_true` where it is true, `if_false` elsewhere. Decided by the
@@ -188,23 +301,13 @@ impl<const N: usize> Lanes<N> {
     /// bits are all equal).
     #[inline(always)]
     pub fn select(self, if_true: Self, if_false: Self) -> Self {
-        let mut r = if_false.0;
-        for i in 0..N {
-            if (self.0[i].to_bits() as i64) < 0 {
-                r[i] = if_true.0[i];
-            }
-        }
-        Self(r)
+        Self(self.1.blend(self.0, if_true.0, if_false.0), self.1)
     }
 
     /// Bit `l` set where lane `l`'s sign bit is (a mask's true lanes).
     #[inline(always)]
     pub fn to_bitmask(self) -> u32 {
-        let mut m = 0;
-        for (l, x) in self.0.iter().enumerate() {
-            m |= ((x.to_bits() >> 63) as u32) << l;
-        }
-        m
+        self.1.sign_bits(self.0)
     }
 
     #[inline(always)]
@@ -218,62 +321,49 @@ impl<const N: usize> Lanes<N> {
     }
 }
 
-macro_rules! arith {
-    ($tr:ident, $f:ident, $op:tt) => {
-        impl<const N: usize> $tr for Lanes<N> {
+macro_rules! binary {
+    ($tr:ident, $f:ident, $op:ident) => {
+        impl<const N: usize, I: Isa> $tr for Lanes<N, I> {
             type Output = Self;
             #[inline(always)]
             fn $f(self, o: Self) -> Self {
-                self.zip(o, |a, b| a $op b)
+                self.op(Op::$op, o)
             }
         }
     };
 }
-arith!(Add, add, +);
-arith!(Sub, sub, -);
-arith!(Mul, mul, *);
-arith!(Div, div, /);
+binary!(Add, add, Add);
+binary!(Sub, sub, Sub);
+binary!(Mul, mul, Mul);
+binary!(Div, div, Div);
+binary!(BitAnd, bitand, And);
+binary!(BitOr, bitor, Or);
 
-impl<const N: usize> Neg for Lanes<N> {
+/// `-x`: the sign bit flipped, which is what IEEE negation (and Rust's `-`) does.
+impl<const N: usize, I: Isa> Neg for Lanes<N, I> {
     type Output = Self;
     #[inline(always)]
     fn neg(self) -> Self {
-        self.map(|x| -x)
+        self.op(Op::Xor, self.splat_like(-0.0))
     }
 }
 
-impl<const N: usize> BitAnd for Lanes<N> {
-    type Output = Self;
-    #[inline(always)]
-    fn bitand(self, o: Self) -> Self {
-        self.bits(o, |a, b| a & b)
-    }
-}
-
-impl<const N: usize> BitOr for Lanes<N> {
-    type Output = Self;
-    #[inline(always)]
-    fn bitor(self, o: Self) -> Self {
-        self.bits(o, |a, b| a | b)
-    }
-}
-
-impl<const N: usize> Not for Lanes<N> {
+impl<const N: usize, I: Isa> Not for Lanes<N, I> {
     type Output = Self;
     #[inline(always)]
     fn not(self) -> Self {
-        self.map(|x| f64::from_bits(!x.to_bits()))
+        self.op(Op::Xor, self.splat_like(TRUE))
     }
 }
 
-impl<const N: usize> BitAndAssign for Lanes<N> {
+impl<const N: usize, I: Isa> BitAndAssign for Lanes<N, I> {
     #[inline(always)]
     fn bitand_assign(&mut self, o: Self) {
         *self = *self & o;
     }
 }
 
-impl<const N: usize> BitOrAssign for Lanes<N> {
+impl<const N: usize, I: Isa> BitOrAssign for Lanes<N, I> {
     #[inline(always)]
     fn bitor_assign(&mut self, o: Self) {
         *self = *self | o;
@@ -309,36 +399,101 @@ mod tests {
         assert_eq!((!m & a.simd_eq(a)).to_bitmask(), 0b1010);
     }
 
-    /// `vblendvpd` picks by the sign bit, as `Lanes::select` does, whatever the other bits
-    /// of the mask lane: every sign and low-bit pattern, against the portable select.
+    /// Every operation of the AVX2 token against the portable loops, bit for bit, on every
+    /// pair of special values: signed zeros, subnormals, the extremes, infinities, NaNs of
+    /// both signs, and mask patterns whose sign bit disagrees with their other bits (which
+    /// `select` and `to_bitmask` must decide by the sign bit alone).
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn avx2_select_picks_the_lanes_the_portable_select_picks() {
+    fn avx2_operations_give_the_portable_bits() {
         let Some(avx2) = Avx2::detect() else {
             return;
         };
-        let t = L::new([1.0, 2.0, f64::NAN, -0.0]);
-        let f = L::new([-1.0, f64::INFINITY, 3.0, 0.0]);
-        let patterns = [
-            0,
-            1,
-            u64::MAX >> 1,
-            1 << 63,
-            u64::MAX,
-            0x8000_0000_0000_0001,
+        let values = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.5,
+            3.0,
+            1e-310,
+            -5e-324,
+            f64::MIN_POSITIVE,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -f64::NAN,
+            f64::from_bits(u64::MAX),
+            f64::from_bits(u64::MAX >> 1),
+            f64::from_bits(1 << 63),
+            f64::from_bits(0x8000_0000_0000_0001),
+            0.1 + 0.2,
+            2.0f64.sqrt(),
         ];
-        for p in 0..patterns.len().pow(4) {
-            let lane = |l: usize| {
-                f64::from_bits(patterns[p / patterns.len().pow(l as u32) % patterns.len()])
-            };
-            let mask = L::new([lane(0), lane(1), lane(2), lane(3)]);
-            let (a, b) = (avx2.select(mask, t, f), Portable.select(mask, t, f));
-            for i in 0..4 {
+        let ops = [
+            Op::Add,
+            Op::Sub,
+            Op::Mul,
+            Op::Div,
+            Op::And,
+            Op::Or,
+            Op::Xor,
+            Op::Lt,
+            Op::Le,
+            Op::Gt,
+            Op::Ge,
+            Op::Eq,
+            Op::Ne,
+        ];
+        // IEEE leaves a NaN result's sign and payload open, but SSE2 and AVX produce the
+        // same ones (the first NaN operand's, quieted, or the default NaN), so the bits of
+        // the two copies are compared exactly.
+        let n = values.len();
+        for w in 0..n * n {
+            let lane = |l: usize| values[(w + l * 7) % n];
+            let a4 = [values[w / n], lane(1), lane(2), lane(3)];
+            let b4 = [values[w % n], lane(3), lane(5), lane(0)];
+            let c4 = [lane(4), lane(6), values[w % n], values[w / n]];
+            // Opaque, so that the compiler cannot fold an operation on constants (its NaNs
+            // need not be the hardware's).
+            let (a4, b4, c4) = std::hint::black_box((a4, b4, c4));
+            let (pa, pb, pc) = (Lanes::new(a4), Lanes::new(b4), Lanes::new(c4));
+            let (xa, xb, xc) = (
+                Lanes::new_in(avx2, a4),
+                Lanes::new_in(avx2, b4),
+                Lanes::new_in(avx2, c4),
+            );
+            let bits = |v: [f64; 4]| v.map(f64::to_bits);
+            for op in ops {
                 assert_eq!(
-                    a.0[i].to_bits(),
-                    b.0[i].to_bits(),
-                    "mask {mask:?}, lane {i}"
+                    bits(avx2.binary(op, a4, b4)),
+                    bits(Portable.binary(op, a4, b4)),
+                    "{op:?} of {a4:?} and {b4:?}"
                 );
+            }
+            assert_eq!(bits(xa.sqrt().0), bits(pa.sqrt().0), "sqrt {a4:?}");
+            assert_eq!(bits((-xa).0), bits((-pa).0), "neg {a4:?}");
+            assert_eq!(bits((!xa).0), bits((!pa).0), "not {a4:?}");
+            assert_eq!(bits(xa.abs().0), bits(pa.abs().0), "abs {a4:?}");
+            assert_eq!(bits(xa.is_finite().0), bits(pa.is_finite().0), "{a4:?}");
+            assert_eq!(xa.to_bitmask(), pa.to_bitmask(), "bitmask {a4:?}");
+            assert_eq!(
+                bits(xa.select(xb, xc).0),
+                bits(pa.select(pb, pc).0),
+                "select by {a4:?}"
+            );
+            // The portable loops are Rust's own operators on each lane.
+            for i in 0..4 {
+                let same =
+                    |u: f64, v: f64| u.to_bits() == v.to_bits() || (u.is_nan() && v.is_nan());
+                assert!(same((pa + pb).0[i], a4[i] + b4[i]));
+                assert!(same((pa / pb).0[i], a4[i] / b4[i]));
+                assert!(same((-pa).0[i], -a4[i]));
+                assert!(same(pa.abs().0[i], a4[i].abs()));
+                assert_eq!(pa.is_finite().0[i].to_bits() != 0, a4[i].is_finite());
+                assert_eq!(pa.simd_ne(pb).0[i].to_bits() != 0, a4[i] != b4[i]);
+                assert_eq!(pa.simd_ge(pb).0[i].to_bits() != 0, a4[i] >= b4[i]);
             }
         }
     }

@@ -16,7 +16,7 @@
 use crate::camera::Camera;
 #[cfg(target_arch = "x86_64")]
 use crate::lanes::Avx2;
-use crate::lanes::{Blend, Lanes, Portable};
+use crate::lanes::{Isa, Lanes, Portable};
 use crate::mirror::{Cone, MirrorGeometry, MirrorShape, T_EPSILON};
 use crate::rig::Rig;
 use nalgebra::Isometry3;
@@ -168,51 +168,46 @@ pub struct ConeChain {
     y_max: f64,
 }
 
-type V = Lanes<LANES>;
+type V<I> = Lanes<LANES, I>;
 /// Rays per SIMD packet.
 pub const LANES: usize = 4;
 
 /// One packet's mirror intersections (mirror frame = system frame).
 #[derive(Clone, Copy)]
-struct Hit {
+struct Hit<I> {
     /// Lane masks: a lateral hit on the front, on the back, an absorbing face, and lanes
     /// the general path must decide.
-    front: V,
-    back: V,
-    absorber: V,
-    undecided: V,
-    px: V,
-    py: V,
-    pz: V,
-    nx: V,
-    ny: V,
-    nz: V,
-}
-
-#[inline(always)]
-fn splat(x: f64) -> V {
-    V::splat(x)
+    front: V<I>,
+    back: V<I>,
+    absorber: V<I>,
+    undecided: V<I>,
+    px: V<I>,
+    py: V<I>,
+    pz: V<I>,
+    nx: V<I>,
+    ny: V<I>,
+    nz: V<I>,
 }
 
 /// `x.copysign(s)` for a non-negative (or NaN) `x`, lane by lane.
 #[inline(always)]
-fn copysign(x: V, s: V) -> V {
-    x.abs() | (s & splat(-0.0))
+fn copysign<I: Isa>(x: V<I>, s: V<I>) -> V<I> {
+    x.abs() | (s & s.splat_like(-0.0))
 }
 
 /// `|v|_1`, an upper bound of `|v|_2` (used to prove that a tolerance test of the general
 /// path cannot succeed without computing the norms it uses).
 #[inline(always)]
-fn l1(x: V, y: V, z: V) -> V {
+fn l1<I: Isa>(x: V<I>, y: V<I>, z: V<I>) -> V<I> {
     x.abs() + y.abs() + z.abs()
 }
 
 /// Lanes where `sqrt(m2) <= TIP_TOLERANCE * scale` might hold for some `scale <= scale_hi`
 /// (with a margin for the rounding of the general path's norms).
 #[inline(always)]
-fn maybe_within_tip(m2: V, scale_hi: V) -> V {
-    let lim = splat(TIP_TOLERANCE) * scale_hi;
-    m2.simd_le(splat(1.01) * lim * lim)
+fn maybe_within_tip<I: Isa>(m2: V<I>, scale_hi: V<I>) -> V<I> {
+    let lim = m2.splat_like(TIP_TOLERANCE) * scale_hi;
+    m2.simd_le(m2.splat_like(1.01) * lim * lim)
 }
 
 /// Which copy of the kernel [`ConeChain::forward`] runs on this CPU.
@@ -264,10 +259,11 @@ impl ConeChain {
     /// refinement test, for a packet. Undecided where a tolerance test of the general path
     /// could go either way.
     #[inline(always)]
-    fn cone_hit<B: Blend>(&self, blend: B, o: [V; 3], d: [V; 3], t_max: V) -> Hit {
+    fn cone_hit<I: Isa>(&self, isa: I, o: [V<I>; 3], d: [V<I>; 3], t_max: V<I>) -> Hit<I> {
+        let splat = |x: f64| V::splat_in(isa, x);
         let [ox, oy, oz] = o;
         let [dx, dy, dz] = d;
-        let zero = V::ZERO;
+        let zero = splat(0.0);
         let inf = splat(f64::INFINITY);
         let t_eps = splat(T_EPSILON);
         let k = splat(self.k);
@@ -285,7 +281,7 @@ impl ConeChain {
         // `q == 0` with `a != 0` is the double root `(0, 0)` of `solve_half_quadratic`
         // (`q / a` is then 0 and `c / q` NaN, which no test below accepts).
         let solvable = real & (q.simd_ne(zero) | a.simd_ne(zero));
-        let t1 = t0 + blend.select(a.simd_ne(zero), q / a, inf);
+        let t1 = t0 + a.simd_ne(zero).select(q / a, inf);
         let t2 = t0 + c / q;
         let z1 = oz + t1 * dz;
         let ok1 = solvable
@@ -293,19 +289,19 @@ impl ConeChain {
             & t1.simd_lt(t_max)
             & z1.simd_ge(z_tip)
             & z1.simd_le(z_base);
-        let mut best_t = blend.select(ok1, t1, t_max);
+        let mut best_t = ok1.select(t1, t_max);
         let z2 = oz + t2 * dz;
         let ok2 = solvable
             & t2.simd_gt(t_eps)
             & t2.simd_lt(best_t)
             & z2.simd_ge(z_tip)
             & z2.simd_le(z_base);
-        best_t = blend.select(ok2, t2, best_t);
+        best_t = ok2.select(t2, best_t);
         let mut lateral = ok1 | ok2;
         // The sharp tip's closest-approach test: undecided when it could succeed.
         let o_l1 = l1(ox, oy, oz);
         let d_l1 = l1(dx, dy, dz);
-        let mut undecided = V::ZERO;
+        let mut undecided = splat(0.0);
         if self.z_tip == 0.0 {
             // The general path tests `|o + t d| <= 1e-10 (1 + |o| + t |d|)` at the closest
             // approach `t = -o.d / |d|^2` when `T_EPSILON < t < best_t`. A superset of
@@ -324,7 +320,7 @@ impl ConeChain {
         }
         // The absorbing faces: truncation (if any), then the base.
         let dz_nonzero = dz.simd_ne(zero);
-        let mut absorber = V::ZERO;
+        let mut absorber = splat(0.0);
         if self.z_tip > 0.0 {
             let r_tip = splat(self.z_tip * self.tan);
             let t_f = (z_tip - oz) / dz;
@@ -333,7 +329,7 @@ impl ConeChain {
                 & t_f.simd_gt(t_eps)
                 & t_f.simd_lt(best_t)
                 & (xf * xf + yf * yf).simd_le(r_tip * r_tip);
-            best_t = blend.select(ok, t_f, best_t);
+            best_t = ok.select(t_f, best_t);
             absorber |= ok;
             lateral &= !ok;
         }
@@ -344,7 +340,7 @@ impl ConeChain {
             & t_b.simd_gt(t_eps)
             & t_b.simd_lt(best_t)
             & (xb * xb + yb * yb).simd_le(r_base * r_base);
-        best_t = blend.select(ok, t_b, best_t);
+        best_t = ok.select(t_b, best_t);
         absorber |= ok;
         lateral &= !ok;
         let (px, py, pz) = (ox + dx * best_t, oy + dy * best_t, oz + dz * best_t);
@@ -357,10 +353,10 @@ impl ConeChain {
         let ny_l = py * s_n;
         let nz_l = splat(-self.sin_b);
         let facing = (dx * nx_l + dy * ny_l + dz * nz_l).simd_lt(zero);
-        let face_nz = blend.select(dz.simd_gt(zero), splat(-1.0), splat(1.0));
-        let nx = blend.select(lateral, nx_l, zero);
-        let ny = blend.select(lateral, ny_l, zero);
-        let nz = blend.select(lateral, nz_l, face_nz);
+        let face_nz = dz.simd_gt(zero).select(splat(-1.0), splat(1.0));
+        let nx = lateral.select(nx_l, zero);
+        let ny = lateral.select(ny_l, zero);
+        let nz = lateral.select(nz_l, face_nz);
         // `Mirror::intersect` refines hits more than REFINE_DISTANCE_MM away.
         let any_hit = lateral | absorber;
         undecided |= any_hit & (best_t * d_l1).simd_gt(splat(0.99 * REFINE_DISTANCE_MM));
@@ -380,43 +376,47 @@ impl ConeChain {
 
     /// `t_lens` of `forward_path`: where a ray heading for the camera meets the lens plane.
     #[inline(always)]
-    fn t_lens<B: Blend>(&self, blend: B, oz: V, dz: V) -> V {
+    fn t_lens<I: Isa>(&self, isa: I, oz: V<I>, dz: V<I>) -> V<I> {
+        let splat = |x: f64| V::splat_in(isa, x);
         let lens_z = splat(self.lens_z);
-        blend.select(
-            dz.simd_lt(V::ZERO) & oz.simd_gt(lens_z),
-            (lens_z - oz) / dz,
-            splat(f64::INFINITY),
-        )
+        (dz.simd_lt(splat(0.0)) & oz.simd_gt(lens_z))
+            .select((lens_z - oz) / dz, splat(f64::INFINITY))
     }
 
     /// One packet; see [`Self::forward`]. Returns the status codes (as f64), the reflected
     /// and ghost masks and the pixel, sensor and lens points.
     #[inline(always)]
-    fn forward_packet<B: Blend>(&self, blend: B, o: [V; 3], d: [V; 3]) -> (V, V, V, [V; 6]) {
+    fn forward_packet<I: Isa>(
+        &self,
+        isa: I,
+        o: [V<I>; 3],
+        d: [V<I>; 3],
+    ) -> (V<I>, V<I>, V<I>, [V<I>; 6]) {
+        let splat = |x: f64| V::splat_in(isa, x);
         let [ox, oy, oz] = o;
         let [dx, dy, dz] = d;
-        let zero = V::ZERO;
+        let zero = splat(0.0);
         let inf = splat(f64::INFINITY);
         // The codes as the bits of `f64` lanes (tiny subnormals): only selected, never
         // computed with, and turned into bytes by truncating their bits.
         let code = |s: ChainStatus| splat(f64::from_bits(u64::from(s as u8)));
         // First segment: world point to the mirror or the lens plane.
-        let t_lens1 = self.t_lens(blend, oz, dz);
-        let h = self.cone_hit(blend, o, d, t_lens1);
+        let t_lens1 = self.t_lens(isa, oz, dz);
+        let h = self.cone_hit(isa, o, d, t_lens1);
         let dn = dx * h.nx + dy * h.ny + dz * h.nz;
         let s2 = splat(2.0) * dn;
         let (rx, ry, rz) = (dx - h.nx * s2, dy - h.ny * s2, dz - h.nz * s2);
         // Second segment, after a front reflection: the lens plane (the cone cannot be met
         // again).
-        let t_lens2 = self.t_lens(blend, h.pz, rz);
+        let t_lens2 = self.t_lens(isa, h.pz, rz);
         let front = h.front;
-        let cox = blend.select(front, h.px, ox);
-        let coy = blend.select(front, h.py, oy);
-        let coz = blend.select(front, h.pz, oz);
-        let cdx = blend.select(front, rx, dx);
-        let cdy = blend.select(front, ry, dy);
-        let cdz = blend.select(front, rz, dz);
-        let t_cam = blend.select(front, t_lens2, t_lens1);
+        let cox = front.select(h.px, ox);
+        let coy = front.select(h.py, oy);
+        let coz = front.select(h.pz, oz);
+        let cdx = front.select(rx, dx);
+        let cdy = front.select(ry, dy);
+        let cdz = front.select(rz, dz);
+        let t_cam = front.select(t_lens2, t_lens1);
         // `Camera::accept`.
         let o_z = coz - splat(self.lens_z);
         let cam_missed = cdz.simd_ge(zero) | o_z.simd_le(zero);
@@ -456,32 +456,22 @@ impl ConeChain {
             & pix_y.simd_lt(splat(self.y_max));
         let rim = p2.simd_gt(splat(self.lens_r2));
         let rim_code = if z_s > 0.0 {
-            blend.select(
-                passes_front_stop,
-                code(ChainStatus::LensRim),
-                code(ChainStatus::CameraMissed),
-            )
+            passes_front_stop.select(code(ChainStatus::LensRim), code(ChainStatus::CameraMissed))
         } else {
             code(ChainStatus::CameraMissed)
         };
         // The camera's verdict, in `accept`'s order of tests.
-        let mut cam = blend.select(
-            on_grid,
-            code(ChainStatus::Landed),
-            code(ChainStatus::OffSensor),
-        );
-        cam = blend.select(
-            !passes_front_stop | blocked_behind,
-            code(ChainStatus::Stop),
-            cam,
-        );
-        cam = blend.select(rim, rim_code, cam);
-        cam = blend.select(cam_missed, code(ChainStatus::CameraMissed), cam);
+        let mut cam = on_grid.select(code(ChainStatus::Landed), code(ChainStatus::OffSensor));
+        cam = (!passes_front_stop | blocked_behind).select(code(ChainStatus::Stop), cam);
+        cam = rim.select(rim_code, cam);
+        cam = cam_missed.select(code(ChainStatus::CameraMissed), cam);
         // The path's verdict before the camera.
-        let mut status = blend.select(t_cam.simd_eq(inf), code(ChainStatus::PathMissed), cam);
-        status = blend.select(h.absorber, code(ChainStatus::MirrorAbsorber), status);
-        status = blend.select(h.back, code(ChainStatus::MirrorBack), status);
-        status = blend.select(h.undecided, code(ChainStatus::Fallback), status);
+        let mut status = t_cam
+            .simd_eq(inf)
+            .select(code(ChainStatus::PathMissed), cam);
+        status = h.absorber.select(code(ChainStatus::MirrorAbsorber), status);
+        status = h.back.select(code(ChainStatus::MirrorBack), status);
+        status = h.undecided.select(code(ChainStatus::Fallback), status);
         // `Fate::reflected`: ghost unless `m . o >= 0`, with the image offset
         // `o = (pixel - c) pitch` (`Sensor::image_offset_mm`, the same bits).
         let o_x = (pix_x - splat(self.c_x)) * splat(self.pitch_x);
@@ -526,9 +516,9 @@ impl ConeChain {
         self.forward_with(Portable, rays, out);
     }
 
-    /// The loop of both copies, over packets, with `blend`'s selects.
+    /// The loop of both copies, over packets, computing with `isa`.
     #[inline(always)]
-    fn forward_with<B: Blend>(&self, blend: B, rays: RaySlices<'_>, out: &mut ChainOutput) {
+    fn forward_with<I: Isa>(&self, isa: I, rays: RaySlices<'_>, out: &mut ChainOutput) {
         let n = rays.len();
         if out.len() < n {
             out.resize(n);
@@ -546,21 +536,21 @@ impl ConeChain {
         let lens_y = &mut out.lens_y[..n];
         // Full packets: whole-vector loads and stores (no per-lane index clamping).
         #[inline(always)]
-        fn load(v: &[f64], i: usize) -> V {
+        fn load<I: Isa>(isa: I, v: &[f64], i: usize) -> V<I> {
             let a: &[f64; LANES] = v[i..i + LANES].try_into().expect("a full packet");
-            V::new(*a)
+            V::new_in(isa, *a)
         }
         #[inline(always)]
-        fn store(v: &mut [f64], i: usize, x: V) {
+        fn store<I: Isa>(v: &mut [f64], i: usize, x: V<I>) {
             v[i..i + LANES].copy_from_slice(x.as_array());
         }
         let full = n - n % LANES;
         let mut i = 0;
         while i < full {
             let (st, refl, gh, vals) = self.forward_packet(
-                blend,
-                [load(ox, i), load(oy, i), load(oz, i)],
-                [load(dx, i), load(dy, i), load(dz, i)],
+                isa,
+                [load(isa, ox, i), load(isa, oy, i), load(isa, oz, i)],
+                [load(isa, dx, i), load(isa, dy, i), load(isa, dz, i)],
             );
             let st = st.to_array();
             let (refl, gh) = (refl.to_bitmask(), gh.to_bitmask());
@@ -581,9 +571,9 @@ impl ConeChain {
         // The tail, padded with copies of the last ray.
         if i < n {
             let idx = |l: usize| (i + l).min(n - 1);
-            let load = |v: &[f64]| V::new([v[idx(0)], v[idx(1)], v[idx(2)], v[idx(3)]]);
+            let load = |v: &[f64]| V::new_in(isa, [v[idx(0)], v[idx(1)], v[idx(2)], v[idx(3)]]);
             let (st, refl, gh, vals) = self.forward_packet(
-                blend,
+                isa,
                 [load(ox), load(oy), load(oz)],
                 [load(dx), load(dy), load(dz)],
             );
