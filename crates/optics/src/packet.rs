@@ -213,7 +213,7 @@ fn maybe_within_tip<I: Isa>(m2: V<I>, scale_hi: V<I>) -> V<I> {
 /// Which copy of the kernel [`ConeChain::forward`] runs on this CPU.
 pub fn kernel_isa() -> &'static str {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+    if Avx2::detect().is_some() {
         return "avx2+fma (detected at run time), 4 f64 lanes";
     }
     "portable (the build's target features), 4 f64 lanes"
