@@ -370,6 +370,126 @@ impl<const N: usize, I: Isa> BitOrAssign for Lanes<N, I> {
     }
 }
 
+/// Two 4-lane halves that compute as one 8-lane value: every operation is applied to the
+/// first half and then to the second, so that the instructions of two independent packets
+/// alternate in the instruction stream. The packet kernel's chain of divisions and square
+/// roots is long; a CPU overlaps the two halves' chains only when their instructions are
+/// near each other, which the compiler does not arrange for two packets computed one after
+/// the other (docs/performance.md, "Changes measured").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pair<I = Portable>(pub Lanes<4, I>, pub Lanes<4, I>);
+
+impl<I: Isa> Pair<I> {
+    #[inline(always)]
+    pub fn new_in(isa: I, v: [f64; 8]) -> Self {
+        let [a, b, c, d, e, f, g, h] = v;
+        Self(Lanes([a, b, c, d], isa), Lanes([e, f, g, h], isa))
+    }
+
+    #[inline(always)]
+    pub fn splat_in(isa: I, x: f64) -> Self {
+        Self(Lanes([x; 4], isa), Lanes([x; 4], isa))
+    }
+
+    #[inline(always)]
+    pub fn splat_like(self, x: f64) -> Self {
+        Self(self.0.splat_like(x), self.1.splat_like(x))
+    }
+
+    #[inline(always)]
+    pub fn abs(self) -> Self {
+        Self(self.0.abs(), self.1.abs())
+    }
+
+    #[inline(always)]
+    pub fn sqrt(self) -> Self {
+        Self(self.0.sqrt(), self.1.sqrt())
+    }
+
+    #[inline(always)]
+    pub fn is_finite(self) -> Self {
+        Self(self.0.is_finite(), self.1.is_finite())
+    }
+
+    #[inline(always)]
+    pub fn select(self, if_true: Self, if_false: Self) -> Self {
+        Self(
+            self.0.select(if_true.0, if_false.0),
+            self.1.select(if_true.1, if_false.1),
+        )
+    }
+
+    #[inline(always)]
+    pub fn to_bitmask(self) -> u32 {
+        self.0.to_bitmask() | (self.1.to_bitmask() << 4)
+    }
+
+    #[inline(always)]
+    pub fn to_array(self) -> [f64; 8] {
+        let ([a, b, c, d], [e, f, g, h]) = (self.0.0, self.1.0);
+        [a, b, c, d, e, f, g, h]
+    }
+}
+
+macro_rules! pair_compare {
+    ($($f:ident),*) => {
+        impl<I: Isa> Pair<I> {
+            $(
+                #[inline(always)]
+                pub fn $f(self, o: Self) -> Self {
+                    Self(self.0.$f(o.0), self.1.$f(o.1))
+                }
+            )*
+        }
+    };
+}
+pair_compare!(simd_lt, simd_le, simd_gt, simd_ge, simd_eq, simd_ne);
+
+macro_rules! pair_binary {
+    ($($tr:ident $f:ident),*) => {
+        $(
+            impl<I: Isa> $tr for Pair<I> {
+                type Output = Self;
+                #[inline(always)]
+                fn $f(self, o: Self) -> Self {
+                    Self(self.0.$f(o.0), self.1.$f(o.1))
+                }
+            }
+        )*
+    };
+}
+pair_binary!(Add add, Sub sub, Mul mul, Div div, BitAnd bitand, BitOr bitor);
+
+impl<I: Isa> Neg for Pair<I> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        Self(-self.0, -self.1)
+    }
+}
+
+impl<I: Isa> Not for Pair<I> {
+    type Output = Self;
+    #[inline(always)]
+    fn not(self) -> Self {
+        Self(!self.0, !self.1)
+    }
+}
+
+impl<I: Isa> BitAndAssign for Pair<I> {
+    #[inline(always)]
+    fn bitand_assign(&mut self, o: Self) {
+        *self = *self & o;
+    }
+}
+
+impl<I: Isa> BitOrAssign for Pair<I> {
+    #[inline(always)]
+    fn bitor_assign(&mut self, o: Self) {
+        *self = *self | o;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

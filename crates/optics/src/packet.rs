@@ -16,7 +16,7 @@
 use crate::camera::Camera;
 #[cfg(target_arch = "x86_64")]
 use crate::lanes::Avx2;
-use crate::lanes::{Isa, Lanes, Portable};
+use crate::lanes::{Isa, Pair, Portable};
 use crate::mirror::{Cone, MirrorGeometry, MirrorShape, T_EPSILON};
 use crate::rig::Rig;
 use nalgebra::Isometry3;
@@ -168,9 +168,9 @@ pub struct ConeChain {
     y_max: f64,
 }
 
-type V<I> = Lanes<LANES, I>;
+type V<I> = Pair<I>;
 /// Rays per SIMD packet.
-pub const LANES: usize = 4;
+pub const LANES: usize = 8;
 
 /// One packet's mirror intersections (mirror frame = system frame).
 #[derive(Clone, Copy)]
@@ -214,9 +214,9 @@ fn maybe_within_tip<I: Isa>(m2: V<I>, scale_hi: V<I>) -> V<I> {
 pub fn kernel_isa() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     if Avx2::detect().is_some() {
-        return "avx2+fma (detected at run time), 4 f64 lanes";
+        return "avx2+fma (detected at run time), 8 f64 lanes as two interleaved 4-lane halves";
     }
-    "portable (the build's target features), 4 f64 lanes"
+    "portable (the build's target features), 8 f64 lanes as two interleaved 4-lane halves"
 }
 
 impl ConeChain {
@@ -542,7 +542,7 @@ impl ConeChain {
         }
         #[inline(always)]
         fn store<I: Isa>(v: &mut [f64], i: usize, x: V<I>) {
-            v[i..i + LANES].copy_from_slice(x.as_array());
+            v[i..i + LANES].copy_from_slice(&x.to_array());
         }
         let full = n - n % LANES;
         let mut i = 0;
@@ -571,7 +571,7 @@ impl ConeChain {
         // The tail, padded with copies of the last ray.
         if i < n {
             let idx = |l: usize| (i + l).min(n - 1);
-            let load = |v: &[f64]| V::new_in(isa, [v[idx(0)], v[idx(1)], v[idx(2)], v[idx(3)]]);
+            let load = |v: &[f64]| V::new_in(isa, std::array::from_fn(|l| v[idx(l)]));
             let (st, refl, gh, vals) = self.forward_packet(
                 isa,
                 [load(ox), load(oy), load(oz)],

@@ -108,7 +108,8 @@ fn vectorised_chain_matches_the_general_path_bit_for_bit() {
             .enumerate()
     {
         let rig = common::prototype(lens_from_tip, 11.0, stop_z, common::focus(1000.0));
-        let (by_status, [d, g]) = check(&rig, &rays(k as u64, 20_000));
+        // Not a multiple of the packet width: the padded tail is checked too.
+        let (by_status, [d, g]) = check(&rig, &rays(k as u64, 20_000 + 3 * k));
         landed += by_status[ChainStatus::Landed as usize];
         (direct, ghost) = (direct + d, ghost + g);
         // The spot bundle of one world point (importance-sampled toward the pupil).
@@ -135,7 +136,7 @@ fn vectorised_chain_matches_the_general_path_bit_for_bit() {
     // ghosts (the other rigs' pupils sit below the tip and see few).
     let (by_status, [d, g]) = check(
         &katoptra_trace::bench::peer_rig(),
-        &katoptra_trace::bench::forward_bundle(20_000, 3),
+        &katoptra_trace::bench::forward_bundle(20_007, 3),
     );
     landed += by_status[ChainStatus::Landed as usize];
     (direct, ghost) = (direct + d, ghost + g);
