@@ -231,7 +231,7 @@ impl ConeChain {
             _ => return None,
         };
         let cam: &Camera = &rig.camera;
-        let (sin_b, cos_b) = cone.half_angle.sin_cos();
+        let (sin_b, cos_b) = cone.sin_cos_half_angle();
         let tan = cone.half_angle.tan();
         Some(Self {
             k: tan * tan,

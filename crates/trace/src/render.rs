@@ -274,6 +274,15 @@ impl Permutation {
         }
     }
 
+    /// [`Self::apply`] when `len` is a power of two (`mask == len - 1`), without the cycle
+    /// walk: the hash ends with `& w` and `i ^ (i >> 5)`, which keep the value within `w`, so
+    /// the walk always stops after its first step, and `(i + p) & w` is the low bits of the
+    /// 64-bit sum. Branch-free, so that a loop over many `i` vectorises.
+    #[inline(always)]
+    fn apply_pow2(&self, i: u32, pattern: u32) -> u32 {
+        permutation_hash(i, self.mask, pattern).wrapping_add(pattern) & self.mask
+    }
+
     #[inline]
     fn apply(&self, mut i: u32, pattern: u32) -> u32 {
         let (len, w, p) = (self.len, self.mask, pattern);
@@ -358,7 +367,13 @@ pub struct Cmj {
     by_m: Divisor,
     by_n: Divisor,
     by_count: Divisor,
+    /// When `N`, `m` and `n` are powers of two: `m`'s shift and the reciprocals of `m`, `n`
+    /// and `N`, for [`Cmj::sample_batch`]'s branch-free loop.
+    pow2: Option<(u32, f64, f64, f64)>,
 }
+
+/// Samples per [`Cmj::sample_batch`] call.
+pub const CMJ_BATCH: usize = 16;
 
 impl Cmj {
     /// The patterns of `n_samples >= 1` samples.
@@ -366,14 +381,105 @@ impl Cmj {
         let n_samples = n_samples.max(1);
         let m = ((n_samples as f64).sqrt() as u32).max(1);
         let n = n_samples.div_ceil(m);
+        let (by_m, by_n, by_count) = (Divisor::new(m), Divisor::new(n), Divisor::new(n_samples));
+        let pow2 = match (by_m.reciprocal, by_n.reciprocal, by_count.reciprocal) {
+            (Some(rm), Some(rn), Some(rc)) => Some((m.trailing_zeros(), rm, rn, rc)),
+            _ => None,
+        };
         Cmj {
             m_shift: m.is_power_of_two().then(|| m.trailing_zeros()),
             all: Permutation::new(n_samples),
             x: Permutation::new(m),
             y: Permutation::new(n),
-            by_m: Divisor::new(m),
-            by_n: Divisor::new(n),
-            by_count: Divisor::new(n_samples),
+            by_m,
+            by_n,
+            by_count,
+            pow2,
+        }
+    }
+
+    /// Samples `s0 .. s0 + count` of pattern `pattern` (`count <= CMJ_BATCH`,
+    /// `s0 + count <= n_samples`) into `x[..count]` and `y[..count]`: [`Self::sample`]'s
+    /// numbers bit for bit. For power-of-two counts (with power-of-two `m` and `n`: 4, 16,
+    /// 64, 256, ... samples) one branch-free loop over all `CMJ_BATCH` lanes, which the
+    /// compiler vectorises (lanes past `count` are computed and ignored), in a copy compiled
+    /// for AVX2 where the CPU has it (8 lanes of 32-bit multiplies per instruction, which
+    /// the baseline target's SSE2 lacks); otherwise `sample` one by one.
+    #[inline]
+    pub fn sample_batch(
+        &self,
+        s0: u32,
+        count: usize,
+        pattern: u32,
+        x: &mut [f64; CMJ_BATCH],
+        y: &mut [f64; CMJ_BATCH],
+    ) {
+        let Some(pow2) = self.pow2 else {
+            for j in 0..count.min(CMJ_BATCH) {
+                let v = self.sample(s0 + j as u32, pattern);
+                (x[j], y[j]) = (v.x, v.y);
+            }
+            return;
+        };
+        #[cfg(target_arch = "x86_64")]
+        if katoptra_optics::lanes::Avx2::detect().is_some() {
+            // The workspace's third `unsafe`: calling a function compiled for a CPU feature
+            // the baseline target lacks.
+            #[allow(unsafe_code)]
+            // SAFETY: the CPU has AVX2: `Avx2::detect` found it just above.
+            unsafe {
+                self.pow2_batch_avx2(pow2, s0, pattern, x, y);
+            }
+            return;
+        }
+        self.pow2_batch(pow2, s0, pattern, x, y);
+    }
+
+    /// [`Self::pow2_batch`] for CPUs with AVX2 (integer operations and IEEE additions and
+    /// multiplications: the same bits as the baseline copy).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn pow2_batch_avx2(
+        &self,
+        pow2: (u32, f64, f64, f64),
+        s0: u32,
+        pattern: u32,
+        x: &mut [f64; CMJ_BATCH],
+        y: &mut [f64; CMJ_BATCH],
+    ) {
+        self.pow2_batch(pow2, s0, pattern, x, y);
+    }
+
+    /// The power-of-two loop of [`Self::sample_batch`]: `pow2` is `m`'s shift and the
+    /// reciprocals of `m`, `n` and `N`.
+    #[inline(always)]
+    fn pow2_batch(
+        &self,
+        (k, rm, rn, rc): (u32, f64, f64, f64),
+        s0: u32,
+        pattern: u32,
+        x: &mut [f64; CMJ_BATCH],
+        y: &mut [f64; CMJ_BATCH],
+    ) {
+        let (p_all, p_x, p_y) = (
+            pattern.wrapping_mul(0x5163_3e2d),
+            pattern.wrapping_mul(0x68bc_21eb),
+            pattern.wrapping_mul(0x02e5_be93),
+        );
+        let (p_jx, p_jy) = (
+            pattern.wrapping_mul(0x967a_889b),
+            pattern.wrapping_mul(0x368c_c8b7),
+        );
+        for j in 0..CMJ_BATCH {
+            // `sample`'s steps, with the divisions by powers of two as the multiplications
+            // by their reciprocals that `Divisor::divide` does.
+            let s = self.all.apply_pow2(s0.wrapping_add(j as u32), p_all);
+            let sx = self.x.apply_pow2(s & self.x.mask, p_x);
+            let sy = self.y.apply_pow2(s >> k, p_y);
+            let jx = hash_float(s, p_jx);
+            let jy = hash_float(s, p_jy);
+            x[j] = (sx as f64 + (sy as f64 + jx) * rn) * rm;
+            y[j] = (s as f64 + jy) * rc;
         }
     }
 
@@ -402,8 +508,12 @@ impl Cmj {
 /// `[-0.5, 0.5)^2` (pixels) and the stop point in the unit disk.
 #[inline]
 pub fn pixel_sample(s: u32, cmj: &Cmj, patterns: [u32; 2]) -> (Vec2, Vec2) {
-    let area = cmj.sample(s, patterns[0]);
-    let pupil = cmj.sample(s, patterns[1]);
+    pixel_sample_from(cmj.sample(s, patterns[0]), cmj.sample(s, patterns[1]))
+}
+
+/// [`pixel_sample`] from the two patterns' points in `[0, 1)^2`.
+#[inline]
+fn pixel_sample_from(area: Vec2, pupil: Vec2) -> (Vec2, Vec2) {
     (area - Vec2::new(0.5, 0.5), concentric_disk(pupil))
 }
 
@@ -431,10 +541,19 @@ pub fn render_tile(
                 continue;
             }
             let centre = Vec2::new(x as f64, y as f64);
-            for s in 0..spp {
-                let (offset, stop_unit) = pixel_sample(s, &cmj, patterns);
-                let sample = trace_render_sample(rig, world, centre + offset, stop_unit);
-                sink(x, y, &sample);
+            // `pixel_sample`'s numbers, the patterns drawn `CMJ_BATCH` samples at a time.
+            let ([mut ax, mut ay], [mut px, mut py]) =
+                ([[0.0; CMJ_BATCH]; 2], [[0.0; CMJ_BATCH]; 2]);
+            for s0 in (0..spp).step_by(CMJ_BATCH) {
+                let count = ((spp - s0) as usize).min(CMJ_BATCH);
+                cmj.sample_batch(s0, count, patterns[0], &mut ax, &mut ay);
+                cmj.sample_batch(s0, count, patterns[1], &mut px, &mut py);
+                for j in 0..count {
+                    let (offset, stop_unit) =
+                        pixel_sample_from(Vec2::new(ax[j], ay[j]), Vec2::new(px[j], py[j]));
+                    let sample = trace_render_sample(rig, world, centre + offset, stop_unit);
+                    sink(x, y, &sample);
+                }
             }
         }
     }
@@ -503,6 +622,33 @@ mod tests {
                         got.x.to_bits() == want.x.to_bits() && got.y.to_bits() == want.y.to_bits(),
                         "N {n_samples}, pattern {pattern:#x}, s {s}: {got:?} != {want:?}"
                     );
+                }
+                // The batches: the dispatched copy (AVX2 where the CPU has it) and, for
+                // power-of-two counts, the baseline copy of the loop; else the fallback.
+                let (mut x, mut y) = ([f64::NAN; CMJ_BATCH], [f64::NAN; CMJ_BATCH]);
+                let (mut x2, mut y2) = ([f64::NAN; CMJ_BATCH], [f64::NAN; CMJ_BATCH]);
+                for s0 in (0..n_samples).step_by(CMJ_BATCH) {
+                    let count = ((n_samples - s0) as usize).min(CMJ_BATCH);
+                    cmj.sample_batch(s0, count, pattern, &mut x, &mut y);
+                    match cmj.pow2 {
+                        Some(p) => cmj.pow2_batch(p, s0, pattern, &mut x2, &mut y2),
+                        None => (x2, y2) = (x, y),
+                    }
+                    for j in 0..count {
+                        assert_eq!(
+                            (x[j].to_bits(), y[j].to_bits()),
+                            (x2[j].to_bits(), y2[j].to_bits())
+                        );
+                        let want = kensler_cmj(s0 + j as u32, n_samples, pattern);
+                        assert!(
+                            x[j].to_bits() == want.x.to_bits()
+                                && y[j].to_bits() == want.y.to_bits(),
+                            "batch: N {n_samples}, pattern {pattern:#x}, s {}: ({}, {}) != {want:?}",
+                            s0 + j as u32,
+                            x[j],
+                            y[j]
+                        );
+                    }
                 }
             }
         }

@@ -16,6 +16,10 @@ pub struct Cone {
     pub z_base: f64,
     tan2: f64,
     tan: f64,
+    /// `sin(beta)`, `cos(beta)`: per hit they would cost a `sincos` call (about 120
+    /// instructions of each rendered sample's 2,150; docs/performance.md).
+    sin_b: f64,
+    cos_b: f64,
 }
 
 impl Cone {
@@ -23,13 +27,21 @@ impl Cone {
     pub fn new(apex_angle: f64, height_mm: f64, tip_truncation_mm: f64) -> Self {
         let half_angle = apex_angle / 2.0;
         let tan = half_angle.tan();
+        let (sin_b, cos_b) = half_angle.sin_cos();
         Self {
             half_angle,
             z_tip: tip_truncation_mm,
             z_base: height_mm,
             tan2: tan * tan,
             tan,
+            sin_b,
+            cos_b,
         }
+    }
+
+    /// `(sin beta, cos beta)` of the half angle `beta`.
+    pub fn sin_cos_half_angle(&self) -> (f64, f64) {
+        (self.sin_b, self.cos_b)
     }
 
     pub fn radial_range(&self) -> (f64, f64) {
@@ -47,7 +59,7 @@ impl Cone {
 
     /// Unit outward (reflective-side) normal at azimuth `phi`: `(cos b cos phi, cos b sin phi, -sin b)`.
     pub fn normal_at_azimuth(&self, phi: f64) -> Vec3 {
-        let (s, c) = self.half_angle.sin_cos();
+        let (s, c) = (self.sin_b, self.cos_b);
         Vec3::new(c * phi.cos(), c * phi.sin(), -s)
     }
 
@@ -137,7 +149,7 @@ impl Cone {
                 side: SurfaceSide::Absorber,
             });
         }
-        let (sb, cb) = self.half_angle.sin_cos();
+        let (sb, cb) = (self.sin_b, self.cos_b);
         // One division for both components (as the vectorised chain does).
         let s = cb / r;
         let n = Vec3::new(p.x * s, p.y * s, -sb);
