@@ -1,5 +1,5 @@
-//! `N` f64 lanes with element-wise IEEE-754 arithmetic, the vector type of the packet
-//! kernel (`packet.rs`).
+//! `N` f64 lanes with element-wise IEEE-754 arithmetic, and [`Pair`], two 4-lane halves
+//! computed as one 8-lane value, the vector type of the packet kernel (`packet.rs`).
 //!
 //! A [`Lanes`] carries an [`Isa`] token that says how its operations are carried out:
 //! - [`Portable`]: plain loops over `[f64; N]`, which the compiler vectorises for whatever

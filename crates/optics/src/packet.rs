@@ -1,7 +1,8 @@
 //! The forward chain of an analytic cone rig over many rays at once: cone intersection,
 //! reflection, the stop and lens-plane tests, thin-lens refraction and the sensor hit,
-//! written as one branch-free loop over structure-of-arrays slices so that the compiler
-//! vectorises it (docs/performance.md shows the instructions it emits).
+//! written as one branch-free loop over structure-of-arrays slices, 8 rays per step as two
+//! interleaved 4-lane halves (`lanes::Pair`; docs/performance.md shows the instructions it
+//! emits and why two halves).
 //!
 //! [`ConeChain::forward`] computes, for every ray it does not hand back, bit for bit what
 //! the general one-ray path computes (`katoptra_trace::path::forward_fate` over
@@ -491,8 +492,9 @@ impl ConeChain {
     pub fn forward(&self, rays: RaySlices<'_>, out: &mut ChainOutput) {
         #[cfg(target_arch = "x86_64")]
         if let Some(avx2) = Avx2::detect() {
-            // One of the workspace's two `unsafe`s (the other is `Avx2::select`): calling a
-            // function compiled for CPU features the baseline target lacks.
+            // One of the workspace's three `unsafe`s (the others: the `avx` module of
+            // `lanes.rs`, and `Cmj::sample_batch` in katoptra-trace): calling a function
+            // compiled for CPU features the baseline target lacks.
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.
             unsafe {

@@ -372,6 +372,20 @@ pub struct Cmj {
     pow2: Option<(u32, f64, f64, f64)>,
 }
 
+/// The seeds of a pattern's five hashed streams (Kensler 2013, listing 5): the sample
+/// permutation, the column and row permutations, and the two jitters.
+#[inline(always)]
+fn stream_seeds(pattern: u32) -> [u32; 5] {
+    [
+        0x5163_3e2d,
+        0x68bc_21eb,
+        0x02e5_be93,
+        0x967a_889b,
+        0x368c_c8b7,
+    ]
+    .map(|k| pattern.wrapping_mul(k))
+}
+
 /// Samples per [`Cmj::sample_batch`] call.
 pub const CMJ_BATCH: usize = 16;
 
@@ -461,15 +475,7 @@ impl Cmj {
         x: &mut [f64; CMJ_BATCH],
         y: &mut [f64; CMJ_BATCH],
     ) {
-        let (p_all, p_x, p_y) = (
-            pattern.wrapping_mul(0x5163_3e2d),
-            pattern.wrapping_mul(0x68bc_21eb),
-            pattern.wrapping_mul(0x02e5_be93),
-        );
-        let (p_jx, p_jy) = (
-            pattern.wrapping_mul(0x967a_889b),
-            pattern.wrapping_mul(0x368c_c8b7),
-        );
+        let [p_all, p_x, p_y, p_jx, p_jy] = stream_seeds(pattern);
         for j in 0..CMJ_BATCH {
             // `sample`'s steps, with the divisions by powers of two as the multiplications
             // by their reciprocals that `Divisor::divide` does.
@@ -486,15 +492,16 @@ impl Cmj {
     /// Sample `s < n_samples` of pattern `pattern`.
     #[inline]
     pub fn sample(&self, s: u32, pattern: u32) -> Vec2 {
-        let s = self.all.apply(s, pattern.wrapping_mul(0x5163_3e2d));
+        let [p_all, p_x, p_y, p_jx, p_jy] = stream_seeds(pattern);
+        let s = self.all.apply(s, p_all);
         let (column, row) = match self.m_shift {
             Some(k) => (s & self.x.mask, s >> k),
             None => (s % self.x.len, s / self.x.len),
         };
-        let sx = self.x.apply(column, pattern.wrapping_mul(0x68bc_21eb));
-        let sy = self.y.apply(row, pattern.wrapping_mul(0x02e5_be93));
-        let jx = hash_float(s, pattern.wrapping_mul(0x967a_889b));
-        let jy = hash_float(s, pattern.wrapping_mul(0x368c_c8b7));
+        let sx = self.x.apply(column, p_x);
+        let sy = self.y.apply(row, p_y);
+        let jx = hash_float(s, p_jx);
+        let jy = hash_float(s, p_jy);
         Vec2::new(
             self.by_m
                 .divide(sx as f64 + self.by_n.divide(sy as f64 + jx)),
