@@ -380,9 +380,15 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             }
             _ => (0, 0),
         };
-        for (n, t, s) in time_pools(args.reps, &pools, || {
+        // The camera ray's cast alone, timed the same way, so that the two casts' shares are
+        // known (docs/performance.md compares each with Embree's).
+        let first = time_pools(args.reps, &pools, || wl::first_casts(&rig, &bundle));
+        for ((n, t, s), (_, t1, hits)) in time_pools(args.reps, &pools, || {
             wl::trace_bundle(&rig, &bundle, wl::Kernel::Packet)
-        }) {
+        })
+        .into_iter()
+        .zip(first)
+        {
             let mut work = bundle_work(&format!(
                 "mesh cone {az} x {h} segments ({triangles} triangles, interpolated normals)"
             ));
@@ -400,6 +406,12 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
                         "bvh": if args.stock_bvh { "parry TriMesh BVH (one leaf per triangle)" } else { "fragment BVH (early split clipping)" },
                         "bvh_leaves": if args.stock_bvh { triangles } else { fragments },
                         "summary": summary_json(&s),
+                        "first_cast": {
+                            "description": "the camera ray's mirror cast alone (the first of the two casts per ray), timed apart",
+                            "rays_per_second": bundle.len() as f64 / t1.median,
+                            "seconds": t1.median,
+                            "hits": hits,
+                        },
                     }),
                 ),
                 args.json,

@@ -295,6 +295,27 @@ pub fn trace_bundle(rig: &Rig, bundle: &RayBuffer, kernel: Kernel) -> ChainSumma
     s
 }
 
+/// The first of the two mirror casts a `trace_mesh` ray needs, alone: each bundle ray's
+/// nearest mirror hit (`Mirror::intersect`, no upper bound), in chunks of [`CHUNK_RAYS`] on
+/// the current rayon pool, for timing the casts apart. Returns how many rays hit.
+pub fn first_casts(rig: &Rig, bundle: &RayBuffer) -> u64 {
+    let n = bundle.len();
+    (0..n.div_ceil(CHUNK_RAYS as usize))
+        .into_par_iter()
+        .map(|c| {
+            let start = c * CHUNK_RAYS as usize;
+            let end = (start + CHUNK_RAYS as usize).min(n);
+            (start..end)
+                .filter(|&i| {
+                    rig.mirror
+                        .intersect(&bundle.ray(i), f64::INFINITY)
+                        .is_some()
+                })
+                .count() as u64
+        })
+        .sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -318,5 +339,18 @@ mod tests {
         // The image of a uniform square of focus points covers the sensor about uniformly.
         let mean = Vec2::new(s.sum_px, s.sum_py) / s.landed as f64;
         assert!((mean.x - 255.5).abs() < 5.0 && (mean.y - 255.5).abs() < 5.0);
+    }
+
+    /// Every bundle ray is a camera ray that left the cone reversed, so its first cast hits
+    /// the mirror, on the analytic cone and on a coarse mesh of it; a ray aimed away from
+    /// the rig does not.
+    #[test]
+    fn first_casts_hit_the_mirror_for_every_bundle_ray() {
+        let bundle = forward_bundle(5_000, 2);
+        assert_eq!(first_casts(&peer_rig(), &bundle), 5_000);
+        assert_eq!(first_casts(&peer_mesh_rig(64, 8), &bundle), 5_000);
+        let mut away = RayBuffer::with_capacity(1);
+        away.push(&Ray::new(Vec3::new(0.0, 0.0, 100.0), Vec3::z()));
+        assert_eq!(first_casts(&peer_rig(), &away), 0);
     }
 }
