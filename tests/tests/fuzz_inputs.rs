@@ -1,7 +1,7 @@
 //! The fuzz targets' bodies (`fuzz/fuzz_targets/common.rs`, docs/reliability.md#fuzzing) on
 //! the committed inputs: the seed inputs of each target, the inputs of the crashes the
 //! fuzzers found, and every target's committed corpus (`fuzz/corpus.tar.xz`, unpacked in
-//! memory: about 7,900 inputs in a few seconds). The fuzz crate is outside the workspace; including its bodies here makes
+//! memory: about 8,100 inputs in a few seconds). The fuzz crate is outside the workspace; including its bodies here makes
 //! `cargo test` compile them against the current API and run the same checks the fuzzers
 //! run (every outcome a scene that reloads and traces, or an error with messages; nothing
 //! panics).
@@ -115,7 +115,8 @@ fn replay(target: &str, min_inputs: usize, body: fn(&[u8])) {
 
 // The committed corpora replayed: what the fuzzers once passed stays passing without them.
 // At least half of each count at the time of writing (2026-12-17, after round 12: scene
-// 3,659, overrides 2,905, mesh 1,019; after round 14: 3,933, 2,991, 1,019), so a
+// 3,659, overrides 2,905, mesh 1,019; after round 14: 3,933, 2,991, 1,019; after round 15:
+// 4,048, 3,024, 1,019), so a
 // minimisation that shrinks a corpus still passes.
 
 #[test]
