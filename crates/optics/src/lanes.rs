@@ -314,11 +314,6 @@ impl<const N: usize, I: Isa> Lanes<N, I> {
     pub fn to_array(self) -> [f64; N] {
         self.0
     }
-
-    #[inline(always)]
-    pub fn as_array(&self) -> &[f64; N] {
-        &self.0
-    }
 }
 
 macro_rules! binary {

@@ -211,13 +211,20 @@ fn maybe_within_tip<I: Isa>(m2: V<I>, scale_hi: V<I>) -> V<I> {
     m2.simd_le(m2.splat_like(1.01) * lim * lim)
 }
 
+/// The lanes of one step of the kernel, for [`kernel_isa`].
+macro_rules! packet_shape {
+    () => {
+        "8 f64 lanes as two interleaved 4-lane halves"
+    };
+}
+
 /// Which copy of the kernel [`ConeChain::forward`] runs on this CPU.
 pub fn kernel_isa() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     if Avx2::detect().is_some() {
-        return "avx2+fma (detected at run time), 8 f64 lanes as two interleaved 4-lane halves";
+        return concat!("avx2+fma (detected at run time), ", packet_shape!());
     }
-    "portable (the build's target features), 8 f64 lanes as two interleaved 4-lane halves"
+    concat!("portable (the build's target features), ", packet_shape!())
 }
 
 impl ConeChain {
@@ -233,7 +240,7 @@ impl ConeChain {
         };
         let cam: &Camera = &rig.camera;
         let (sin_b, cos_b) = cone.sin_cos_half_angle();
-        let tan = cone.half_angle.tan();
+        let tan = cone.tan_half_angle();
         Some(Self {
             k: tan * tan,
             tan,

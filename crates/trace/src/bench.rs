@@ -268,6 +268,15 @@ pub enum Kernel {
     Packet,
 }
 
+/// The index ranges of `n` rays in chunks of [`CHUNK_RAYS`], in order, on the current rayon
+/// pool.
+fn chunks(n: usize) -> impl IndexedParallelIterator<Item = std::ops::Range<usize>> {
+    let chunk = CHUNK_RAYS as usize;
+    (0..n.div_ceil(chunk))
+        .into_par_iter()
+        .map(move |c| c * chunk..(c * chunk + chunk).min(n))
+}
+
 /// Traces the whole bundle forward in chunks of [`CHUNK_RAYS`] on the current rayon pool,
 /// merging in chunk order (the sums do not depend on the thread count). Each worker keeps
 /// one output buffer for all its chunks.
@@ -277,15 +286,10 @@ pub fn trace_bundle(rig: &Rig, bundle: &RayBuffer, kernel: Kernel) -> ChainSumma
         Kernel::Packet => ConeChain::new(rig),
         Kernel::Scalar => None,
     };
-    let parts: Vec<ChainSummary> = (0..n.div_ceil(CHUNK_RAYS as usize))
-        .into_par_iter()
-        .map_init(ChainOutput::default, |out, c| {
-            let start = c * CHUNK_RAYS as usize;
-            let end = (start + CHUNK_RAYS as usize).min(n);
-            match &chain {
-                Some(chain) => trace_range_packet(rig, chain, bundle, start..end, out),
-                None => trace_range_scalar(rig, bundle, start..end),
-            }
+    let parts: Vec<ChainSummary> = chunks(n)
+        .map_init(ChainOutput::default, |out, range| match &chain {
+            Some(chain) => trace_range_packet(rig, chain, bundle, range, out),
+            None => trace_range_scalar(rig, bundle, range),
         })
         .collect();
     let mut s = ChainSummary::default();
@@ -299,13 +303,9 @@ pub fn trace_bundle(rig: &Rig, bundle: &RayBuffer, kernel: Kernel) -> ChainSumma
 /// nearest mirror hit (`Mirror::intersect`, no upper bound), in chunks of [`CHUNK_RAYS`] on
 /// the current rayon pool, for timing the casts apart. Returns how many rays hit.
 pub fn first_casts(rig: &Rig, bundle: &RayBuffer) -> u64 {
-    let n = bundle.len();
-    (0..n.div_ceil(CHUNK_RAYS as usize))
-        .into_par_iter()
-        .map(|c| {
-            let start = c * CHUNK_RAYS as usize;
-            let end = (start + CHUNK_RAYS as usize).min(n);
-            (start..end)
+    chunks(bundle.len())
+        .map(|range| {
+            range
                 .filter(|&i| {
                     rig.mirror
                         .intersect(&bundle.ray(i), f64::INFINITY)

@@ -367,9 +367,6 @@ pub struct Cmj {
     by_m: Divisor,
     by_n: Divisor,
     by_count: Divisor,
-    /// When `N`, `m` and `n` are powers of two: `m`'s shift and the reciprocals of `m`, `n`
-    /// and `N`, for [`Cmj::sample_batch`]'s branch-free loop.
-    pow2: Option<(u32, f64, f64, f64)>,
 }
 
 /// The seeds of a pattern's five hashed streams (Kensler 2013, listing 5): the sample
@@ -396,10 +393,6 @@ impl Cmj {
         let m = ((n_samples as f64).sqrt() as u32).max(1);
         let n = n_samples.div_ceil(m);
         let (by_m, by_n, by_count) = (Divisor::new(m), Divisor::new(n), Divisor::new(n_samples));
-        let pow2 = match (by_m.reciprocal, by_n.reciprocal, by_count.reciprocal) {
-            (Some(rm), Some(rn), Some(rc)) => Some((m.trailing_zeros(), rm, rn, rc)),
-            _ => None,
-        };
         Cmj {
             m_shift: m.is_power_of_two().then(|| m.trailing_zeros()),
             all: Permutation::new(n_samples),
@@ -408,8 +401,19 @@ impl Cmj {
             by_m,
             by_n,
             by_count,
-            pow2,
         }
+    }
+
+    /// When `N`, `m` and `n` are powers of two: `m`'s shift and the reciprocals of `m`, `n`
+    /// and `N`, for [`Cmj::sample_batch`]'s branch-free loop.
+    #[inline]
+    fn pow2(&self) -> Option<(u32, f64, f64, f64)> {
+        Some((
+            self.m_shift?,
+            self.by_m.reciprocal?,
+            self.by_n.reciprocal?,
+            self.by_count.reciprocal?,
+        ))
     }
 
     /// Samples `s0 .. s0 + count` of pattern `pattern` (`count <= CMJ_BATCH`,
@@ -428,7 +432,7 @@ impl Cmj {
         x: &mut [f64; CMJ_BATCH],
         y: &mut [f64; CMJ_BATCH],
     ) {
-        let Some(pow2) = self.pow2 else {
+        let Some(pow2) = self.pow2() else {
             for j in 0..count.min(CMJ_BATCH) {
                 let v = self.sample(s0 + j as u32, pattern);
                 (x[j], y[j]) = (v.x, v.y);
@@ -637,7 +641,7 @@ mod tests {
                 for s0 in (0..n_samples).step_by(CMJ_BATCH) {
                     let count = ((n_samples - s0) as usize).min(CMJ_BATCH);
                     cmj.sample_batch(s0, count, pattern, &mut x, &mut y);
-                    match cmj.pow2 {
+                    match cmj.pow2() {
                         Some(p) => cmj.pow2_batch(p, s0, pattern, &mut x2, &mut y2),
                         None => (x2, y2) = (x, y),
                     }

@@ -39,6 +39,11 @@ impl Cone {
         }
     }
 
+    /// `tan beta` of the half angle `beta`.
+    pub fn tan_half_angle(&self) -> f64 {
+        self.tan
+    }
+
     /// `(sin beta, cos beta)` of the half angle `beta`.
     pub fn sin_cos_half_angle(&self) -> (f64, f64) {
         (self.sin_b, self.cos_b)
