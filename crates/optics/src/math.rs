@@ -62,10 +62,37 @@ pub fn direction_from_az_el(azimuth_rad: f64, elevation_rad: f64) -> Vec3 {
     Vec3::new(ce * ca, ce * sa, -se)
 }
 
+/// `a.rem_euclid(b)`, bit for bit, without the `fmod` call when `|a| < 2 b` (`b > 0`).
+///
+/// `std`'s `rem_euclid` is `r = a % b; if r < 0 { r + |b| } else { r }`, and `%` is the exact
+/// `fmod` (IEEE 754-2019 sec. 5.3.1 makes the remainder exact; C11 F.10.7.1). For
+/// `|a| < b` the remainder is `a` itself. For `b <= |a| < 2 b` it is `a - sign(a) b`, which
+/// Sterbenz's lemma makes exact (Goldberg, "What every computer scientist should know
+/// about floating-point arithmetic", 1991, Theorem 11: `x - y` is exact for
+/// `y / 2 <= x <= 2 y`), with the sign of `a` on a zero result as `fmod` gives it. Every
+/// other input (large quotients, `b <= 0`, NaN, infinities) goes to `std`. The callers are
+/// the world's patterns and the cylinder's azimuth, where the quotient is almost always 0
+/// or 1, and `fmod` cost about 36 instructions a call (docs/performance.md).
+#[inline]
+pub fn rem_euclid(a: f64, b: f64) -> f64 {
+    let m = a.abs();
+    if b > 0.0 && m < 2.0 * b {
+        let r = if m < b {
+            a
+        } else {
+            let d = a - b.copysign(a);
+            if d == 0.0 { 0.0f64.copysign(a) } else { d }
+        };
+        if r < 0.0 { r + b } else { r }
+    } else {
+        a.rem_euclid(b)
+    }
+}
+
 /// Wraps an angle in radians to (-pi, pi].
 pub fn wrap_angle(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
-    let mut w = a.rem_euclid(TAU);
+    let mut w = rem_euclid(a, TAU);
     if w > PI {
         w -= TAU;
     }
@@ -131,6 +158,59 @@ mod tests {
         let small = t1.min(t2);
         assert_relative_eq!(small, 5e-9, max_relative = 1e-12);
     }
+
+    /// `rem_euclid` against `std`'s, bit for bit: the edges of both fast paths (`|a|` at
+    /// and next to `b` and `2 b`, signed zeros), random quotients from 0 to 4 over 40 binary
+    /// orders of magnitude of `b`, and the inputs that go to `std`.
+    #[test]
+    fn rem_euclid_matches_std_bit_for_bit() {
+        use rand::{RngExt, SeedableRng};
+        let same = |a: f64, b: f64| {
+            let (got, want) = (rem_euclid(a, b), a.rem_euclid(b));
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "rem_euclid({a:e}, {b:e}) = {got:e}, std {want:e}"
+            );
+        };
+        let up = |x: f64| f64::from_bits(x.to_bits() + 1);
+        let down = |x: f64| f64::from_bits(x.to_bits() - 1);
+        for b in [
+            TAU_F,
+            240.0,
+            2.0,
+            1e-300,
+            1.5e300,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+        ] {
+            for a in [0.0, b, 2.0 * b, 3.0 * b, b * 0.5] {
+                for x in [a, up(a), down(a).max(0.0), f64::MIN_POSITIVE] {
+                    same(x, b);
+                    same(-x, b);
+                }
+            }
+        }
+        for (a, b) in [
+            (1.0, 0.0),
+            (1.0, -2.0),
+            (f64::NAN, 1.0),
+            (1.0, f64::NAN),
+            (f64::INFINITY, 1.0),
+            (-f64::INFINITY, 1.0),
+            (3.0, f64::INFINITY),
+            (-3.0, f64::INFINITY),
+        ] {
+            same(a, b);
+        }
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+        for _ in 0..1_000_000 {
+            let b = rng.random_range(0.5..1.0) * 2f64.powi(rng.random_range(-20..20));
+            let a = rng.random_range(-4.0..4.0) * b;
+            same(a, b);
+        }
+    }
+
+    const TAU_F: f64 = std::f64::consts::TAU;
 
     #[test]
     fn basis_is_orthonormal() {

@@ -184,7 +184,7 @@ impl Stripes {
     /// Index of the stripe at coordinate `x` along the axis.
     #[inline]
     pub fn index_at(&self, x: f64) -> usize {
-        let s = (x - self.offset).rem_euclid(self.period());
+        let s = crate::math::rem_euclid(x - self.offset, self.period());
         let k = self.ends.partition_point(|&e| e <= s);
         k.min(self.colors.len() - 1)
     }
@@ -251,17 +251,25 @@ impl Pattern {
     /// Radiance at pattern coordinates `(u, v)` on a surface whose extent is `domain`.
     #[inline]
     pub fn radiance(&self, u: f64, v: f64, domain: &PatternDomain) -> Rgb {
+        self.radiance_with(|| u, v, domain)
+    }
+
+    /// As [`Pattern::radiance`], with `u` computed only if the pattern reads it (stripes
+    /// along `v` and uniform patterns do not): a cylinder's `u` is an `atan2`.
+    #[inline]
+    pub fn radiance_with(&self, u: impl FnOnce() -> f64, v: f64, domain: &PatternDomain) -> Rgb {
         match self {
             Pattern::Uniform { radiance } => *radiance,
             Pattern::Checker { period, colors } => {
+                let u = u();
                 let i = (u / period[0]).floor();
                 let j = (v / period[1]).floor();
-                let parity = (i + j).rem_euclid(2.0);
+                let parity = crate::math::rem_euclid(i + j, 2.0);
                 if parity >= 1.0 { colors[1] } else { colors[0] }
             }
             Pattern::Stripes(s) => {
                 let x = match s.axis {
-                    StripeAxis::U => u,
+                    StripeAxis::U => u(),
                     StripeAxis::V => v,
                 };
                 s.colors[s.index_at(x)]
@@ -273,7 +281,7 @@ impl Pattern {
                 background,
                 offset,
             } => {
-                let du = u - offset[0];
+                let du = u() - offset[0];
                 let dv = v - offset[1];
                 let ru = du - (du / spacing[0]).round() * spacing[0];
                 let rv = dv - (dv / spacing[1]).round() * spacing[1];
@@ -290,6 +298,7 @@ impl Pattern {
                 background,
             } => {
                 let half = 0.5 * line_width;
+                let u = u();
                 let ru = u - (u / spacing[0]).round() * spacing[0];
                 let rv = v - (v / spacing[1]).round() * spacing[1];
                 if ru.abs() <= half || rv.abs() <= half {
@@ -301,7 +310,7 @@ impl Pattern {
             Pattern::Image { texture, scale } => {
                 let [u0, u1] = domain.u_range;
                 let [v0, v1] = domain.v_range;
-                let s = (u - u0) / (u1 - u0);
+                let s = (u() - u0) / (u1 - u0);
                 let t = (v1 - v) / (v1 - v0);
                 let c = texture.sample(s, t, domain.wrap_u);
                 [c[0] * scale, c[1] * scale, c[2] * scale]
@@ -324,16 +333,98 @@ pub enum WorldShape {
         half_height: f64,
     },
     /// The wall of a cylinder about the system z axis, `z_min <= z <= z_max`, over the
-    /// azimuths `azimuth_start .. azimuth_start + azimuth_span` (radians), emitting inward.
-    /// Pattern coordinates: `u = radius * azimuth` (azimuth unwrapped from
-    /// `azimuth_start`), `v = -z`.
+    /// azimuths of `azimuths`, emitting inward. Pattern coordinates: `u = radius * azimuth`
+    /// (azimuth unwrapped from the wedge's start), `v = -z`.
     Cylinder {
         radius: f64,
         z_min: f64,
         z_max: f64,
-        azimuth_start: f64,
-        azimuth_span: f64,
+        azimuths: AzimuthWedge,
     },
+}
+
+/// The azimuths `start .. start + span` (radians, `0 < span <= TAU`; `span == TAU` is the
+/// full turn) of a point `(x, y)` about the z axis.
+///
+/// The definition is [`AzimuthWedge::offset`]: `rel = (atan2(y, x) - start) mod TAU`, and
+/// the point is inside when `rel <= span`. [`AzimuthWedge::contains`] decides it without the
+/// `atan2` when the point is clearly away from both edges, and with it otherwise, so its
+/// answer is the definition's bit for bit (docs/performance.md, "render").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AzimuthWedge {
+    start: f64,
+    span: f64,
+    /// `(cos, sin)` of `start` and of `start + span`.
+    start_dir: [f64; 2],
+    end_dir: [f64; 2],
+}
+
+impl AzimuthWedge {
+    /// Relative margin of the `atan2`-free test: points whose sine of the angle to either
+    /// edge is below this (times their distance from the axis) take the `atan2`. The
+    /// definition's rounding is a few units of 1e-16 rad (`atan2` within 1 ulp, one
+    /// subtraction, the exact `fmod`, one addition), and the cross products' a few units of
+    /// 1e-16 relative, so 1e-9 leaves six orders of magnitude; the fraction of points that
+    /// take the `atan2` is about 1e-9 of those near an edge.
+    const MARGIN: f64 = 1e-9;
+
+    /// The wedge from `start` over `span` (radians); a `span` above `TAU` is the full turn.
+    pub fn new(start: f64, span: f64) -> Self {
+        let span = span.min(TAU);
+        let (s0, c0) = start.sin_cos();
+        let (s1, c1) = (start + span).sin_cos();
+        Self {
+            start,
+            span,
+            start_dir: [c0, s0],
+            end_dir: [c1, s1],
+        }
+    }
+
+    pub fn start(&self) -> f64 {
+        self.start
+    }
+
+    pub fn span(&self) -> f64 {
+        self.span
+    }
+
+    /// The point's azimuth measured from `start`, in `[0, TAU]`.
+    #[inline]
+    pub fn offset(&self, x: f64, y: f64) -> f64 {
+        crate::math::rem_euclid(y.atan2(x) - self.start, TAU)
+    }
+
+    /// Whether the point's azimuth is in the wedge: `offset(x, y) <= span`, or always for
+    /// the full turn.
+    ///
+    /// Without the `atan2`: `c_s = start_dir x q` and `c_e = q x end_dir` are `|q|` times the
+    /// sines of the angles from the start edge to `q` and from `q` to the end edge. When
+    /// both exceed the margin in magnitude, the exact angle is away from both edges (and
+    /// their opposites), where the rounded definition cannot differ from exact arithmetic.
+    /// Then a wedge of at most half a turn contains `q` when both are positive (it is the
+    /// intersection of two half-planes), and a larger wedge unless both are negative (`q` in
+    /// the complement, itself under half a turn).
+    #[inline]
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        if self.span >= TAU {
+            return true;
+        }
+        let [sx, sy] = self.start_dir;
+        let [ex, ey] = self.end_dir;
+        let c_s = sx * y - sy * x;
+        let c_e = x * ey - y * ex;
+        let m2 = Self::MARGIN * Self::MARGIN * (x * x + y * y);
+        if c_s * c_s > m2 && c_e * c_e > m2 {
+            let (after_start, before_end) = (c_s > 0.0, c_e > 0.0);
+            return if self.span <= PI {
+                after_start && before_end
+            } else {
+                after_start || before_end
+            };
+        }
+        self.offset(x, y) <= self.span
+    }
 }
 
 /// One emitting object.
@@ -355,6 +446,44 @@ pub struct ObjectHit {
     pub v: f64,
     /// True on the emitting side.
     pub front: bool,
+}
+
+/// [`ObjectHit`] before its `u`, which on a cylinder is an `atan2` that patterns along `v`
+/// never read.
+#[derive(Clone, Copy, Debug)]
+struct SurfaceHit {
+    t: f64,
+    u: HitU,
+    v: f64,
+    front: bool,
+}
+
+/// A hit's `u`, or what it is computed from.
+#[derive(Clone, Copy, Debug)]
+enum HitU {
+    Known(f64),
+    /// On a cylinder: `radius` times the azimuth of `(x, y)` unwrapped from the wedge's start.
+    Azimuth {
+        x: f64,
+        y: f64,
+        radius: f64,
+        azimuths: AzimuthWedge,
+    },
+}
+
+impl HitU {
+    #[inline]
+    fn value(self) -> f64 {
+        match self {
+            HitU::Known(u) => u,
+            HitU::Azimuth {
+                x,
+                y,
+                radius,
+                azimuths,
+            } => radius * (azimuths.start() + azimuths.offset(x, y)),
+        }
+    }
 }
 
 impl WorldObject {
@@ -452,8 +581,7 @@ impl WorldObject {
                 radius,
                 z_min,
                 z_max,
-                azimuth_start: start,
-                azimuth_span: if full { TAU } else { span },
+                azimuths: AzimuthWedge::new(start, if full { TAU } else { span }),
             },
             pattern,
             domain: PatternDomain {
@@ -472,6 +600,17 @@ impl WorldObject {
     /// Nearest intersection with `t > WORLD_T_EPSILON` (either side).
     #[inline]
     pub fn intersect(&self, ray: &Ray) -> Option<ObjectHit> {
+        self.surface_hit(ray).map(|h| ObjectHit {
+            t: h.t,
+            u: h.u.value(),
+            v: h.v,
+            front: h.front,
+        })
+    }
+
+    /// [`WorldObject::intersect`] with `u` left to [`HitU::value`].
+    #[inline]
+    fn surface_hit(&self, ray: &Ray) -> Option<SurfaceHit> {
         let (o, d) = (ray.origin, ray.dir);
         match self.shape {
             WorldShape::Plane {
@@ -496,9 +635,9 @@ impl WorldObject {
                 if u.abs() > half_width || v.abs() > half_height {
                     return None;
                 }
-                Some(ObjectHit {
+                Some(SurfaceHit {
                     t,
-                    u,
+                    u: HitU::Known(u),
                     v,
                     front: dn < 0.0,
                 })
@@ -507,8 +646,7 @@ impl WorldObject {
                 radius,
                 z_min,
                 z_max,
-                azimuth_start,
-                azimuth_span,
+                azimuths,
             } => {
                 let a = d.x * d.x + d.y * d.y;
                 if a == 0.0 {
@@ -526,16 +664,19 @@ impl WorldObject {
                     if p.z < z_min || p.z > z_max {
                         continue;
                     }
-                    let az = p.y.atan2(p.x);
-                    let rel = (az - azimuth_start).rem_euclid(TAU);
-                    if azimuth_span < TAU && rel > azimuth_span {
+                    if !azimuths.contains(p.x, p.y) {
                         continue;
                     }
                     // Outward-travelling rays meet the inside (emitting) face.
                     let front = p.x * d.x + p.y * d.y > 0.0;
-                    return Some(ObjectHit {
+                    return Some(SurfaceHit {
                         t,
-                        u: radius * (azimuth_start + rel),
+                        u: HitU::Azimuth {
+                            x: p.x,
+                            y: p.y,
+                            radius,
+                            azimuths,
+                        },
                         v: -p.z,
                         front,
                     });
@@ -578,9 +719,9 @@ impl World {
             return nothing;
         }
         let dir_len = ray.dir.norm();
-        let mut best: Option<(usize, ObjectHit)> = None;
+        let mut best: Option<(usize, SurfaceHit)> = None;
         for (index, object) in self.objects.iter().enumerate() {
-            if let Some(hit) = object.intersect(ray)
+            if let Some(hit) = object.surface_hit(ray)
                 && best.is_none_or(|(_, b)| hit.t < b.t)
             {
                 best = Some((index, hit));
@@ -589,7 +730,8 @@ impl World {
         if let Some((index, hit)) = best {
             let object = &self.objects[index];
             let radiance = if hit.front {
-                sanitize(object.pattern.radiance(hit.u, hit.v, &object.domain))
+                let u = || hit.u.value();
+                sanitize(object.pattern.radiance_with(u, hit.v, &object.domain))
             } else {
                 BLACK
             };
@@ -718,6 +860,116 @@ mod tests {
         let s = world.trace(&Ray::new(Vec3::zeros(), dir));
         assert_eq!(s.object, Some(0));
         assert_eq!(s.radiance, GREEN);
+    }
+
+    /// `AzimuthWedge::contains` gives the definition's answer (`offset <= span`, with the
+    /// `atan2`) for every point: wedges under, at and over half a turn, tiny and nearly full
+    /// ones, with random points, points at 1e-16 to 1e-6 rad from each edge (both sides,
+    /// where the margin hands over to the `atan2`) and points on and near the axis.
+    #[test]
+    fn azimuth_wedge_agrees_with_its_atan2_definition() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(11);
+        let definition =
+            |w: &AzimuthWedge, x: f64, y: f64| w.span() >= TAU || w.offset(x, y) <= w.span();
+        let mut wedges: Vec<AzimuthWedge> = [
+            (-90.0, 180.0),
+            (90.0, 180.0),
+            (-180.0, 360.0),
+            (0.0, 1e-7),
+            (10.0, 179.999),
+            (10.0, 180.001),
+            (-30.0, 359.9999),
+            (170.0, 45.0),
+            (-200.0, 300.0),
+        ]
+        .iter()
+        .map(|&(a, s): &(f64, f64)| AzimuthWedge::new(a.to_radians(), s.to_radians()))
+        .collect();
+        wedges.push(AzimuthWedge::new(0.0, PI));
+        wedges.push(AzimuthWedge::new(0.3, f64::from_bits(PI.to_bits() + 1)));
+        for _ in 0..50 {
+            wedges.push(AzimuthWedge::new(
+                rng.random_range(-7.0..7.0),
+                rng.random_range(1e-6..TAU),
+            ));
+        }
+        let (mut checked, mut inside, mut outside) = (0u64, 0u64, 0u64);
+        for w in &wedges {
+            let mut check = |x: f64, y: f64| {
+                let want = definition(w, x, y);
+                assert_eq!(
+                    w.contains(x, y),
+                    want,
+                    "wedge {w:?}, point ({x:e}, {y:e}), offset {}",
+                    w.offset(x, y)
+                );
+                checked += 1;
+                if want {
+                    inside += 1;
+                } else {
+                    outside += 1;
+                }
+            };
+            for _ in 0..20_000 {
+                let a = rng.random_range(-PI..PI);
+                let r = 10f64.powf(rng.random_range(-3.0..4.0));
+                check(r * a.cos(), r * a.sin());
+            }
+            for edge in [w.start(), w.start() + w.span()] {
+                for k in -16..=-6 {
+                    for side in [-1.0, 1.0] {
+                        let a = edge + side * 10f64.powi(k) * rng.random_range(1.0..10.0);
+                        let r = rng.random_range(1.0..2000.0);
+                        check(r * a.cos(), r * a.sin());
+                    }
+                }
+                check(1000.0 * edge.cos(), 1000.0 * edge.sin());
+            }
+            for (x, y) in [
+                (0.0, 0.0),
+                (-0.0, 0.0),
+                (0.0, -0.0),
+                (1e-300, -1e-300),
+                (-1e-310, 0.0),
+            ] {
+                check(x, y);
+            }
+        }
+        assert!(checked > 1_000_000 && inside > 100_000 && outside > 100_000);
+    }
+
+    /// `World::trace`, which leaves out the cylinder's `u` for stripes along `v`, gives the
+    /// radiance of the pattern at `intersect`'s full `(u, v)`, for rays over every azimuth
+    /// (inside the half-cylinder, outside it, and at its edges).
+    #[test]
+    fn cylinder_hits_without_u_match_hits_with_it() {
+        let colors = vec![RED, GREEN, BLUE];
+        let along_v = Pattern::Stripes(
+            Stripes::new(StripeAxis::V, vec![40.0, 30.0, 50.0], colors.clone(), 7.0).unwrap(),
+        );
+        let arc = |pattern| {
+            WorldObject::cylinder_arc("wall", 1000.0, -470.0, 180.0, [-90.0, 90.0], pattern)
+                .unwrap()
+        };
+        let lazy = World {
+            environment: Some(uniform(WHITE)),
+            objects: vec![arc(along_v.clone())],
+        };
+        for i in 0..2_000 {
+            let az = -3.2 + 6.4 * (i as f64 + 0.5) / 2_000.0;
+            for el in [-0.5, -0.1, 0.0, 0.2] {
+                let o = Vec3::new(3.0, -2.0, 1.0);
+                let ray = Ray::new(o, direction_from_az_el(az, el));
+                let got = lazy.trace(&ray);
+                let want = match lazy.objects[0].intersect(&ray) {
+                    None => WHITE,
+                    Some(h) if h.front => along_v.radiance(h.u, h.v, lazy.objects[0].domain()),
+                    Some(_) => BLACK,
+                };
+                assert_eq!(got.radiance, want, "az {az}, el {el}");
+            }
+        }
     }
 
     #[test]
