@@ -144,6 +144,94 @@ impl ChainOutput {
     }
 }
 
+/// Samples per call of [`ConeChain::backward`]: two packets.
+pub const BACKWARD_BATCH: usize = 2 * LANES;
+
+/// What became of one backward sample of [`ConeChain::backward`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum BackwardStatus {
+    /// Reflected once by the front of the mirror, into the world.
+    Reflected = 0,
+    /// Left the lens and missed the mirror, into the world.
+    Unreflected = 1,
+    /// Absorbed by the back of the mirror.
+    MirrorBack = 2,
+    /// Absorbed by an absorbing face of the cone or its tip.
+    MirrorAbsorber = 3,
+    /// `Camera::pupil_ray` rejected it as `CameraReject::LensRim`.
+    LensRim = 4,
+    /// `CameraReject::Stop` (a stop conjugate to the sensor: every sample).
+    Stop = 5,
+    /// Not decided here: trace it through the general path.
+    Fallback = 6,
+}
+
+impl BackwardStatus {
+    const ALL: [BackwardStatus; 7] = [
+        BackwardStatus::Reflected,
+        BackwardStatus::Unreflected,
+        BackwardStatus::MirrorBack,
+        BackwardStatus::MirrorAbsorber,
+        BackwardStatus::LensRim,
+        BackwardStatus::Stop,
+        BackwardStatus::Fallback,
+    ];
+
+    #[inline]
+    fn from_code(code: u8) -> BackwardStatus {
+        Self::ALL
+            .get(code as usize)
+            .copied()
+            .unwrap_or(BackwardStatus::Fallback)
+    }
+}
+
+/// Backward samples for [`ConeChain::backward`]: sensor positions (pixel coordinates,
+/// fractional) and stop points (unit disc), the arguments of `Camera::pupil_ray`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PupilSamples {
+    pub pixel_x: [f64; BACKWARD_BATCH],
+    pub pixel_y: [f64; BACKWARD_BATCH],
+    pub stop_x: [f64; BACKWARD_BATCH],
+    pub stop_y: [f64; BACKWARD_BATCH],
+}
+
+/// Per-sample results of [`ConeChain::backward`]: the status and, for `Reflected` and
+/// `Unreflected`, the ray that leaves into the world (system frame): from the mirror point
+/// with the reflected direction, or the camera's ray (origin on the lens plane, unit
+/// direction).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorldRays {
+    pub status: [BackwardStatus; BACKWARD_BATCH],
+    pub ox: [f64; BACKWARD_BATCH],
+    pub oy: [f64; BACKWARD_BATCH],
+    pub oz: [f64; BACKWARD_BATCH],
+    pub dx: [f64; BACKWARD_BATCH],
+    pub dy: [f64; BACKWARD_BATCH],
+    pub dz: [f64; BACKWARD_BATCH],
+}
+
+impl Default for WorldRays {
+    fn default() -> Self {
+        Self {
+            status: [BackwardStatus::Fallback; BACKWARD_BATCH],
+            ox: [0.0; BACKWARD_BATCH],
+            oy: [0.0; BACKWARD_BATCH],
+            oz: [0.0; BACKWARD_BATCH],
+            dx: [0.0; BACKWARD_BATCH],
+            dy: [0.0; BACKWARD_BATCH],
+            dz: [0.0; BACKWARD_BATCH],
+        }
+    }
+}
+
+/// One call's work, for the one dispatch of [`ConeChain::run`].
+enum Job<'a, 'b> {
+    Forward(RaySlices<'a>, &'b mut ChainOutput),
+    Backward(&'a PupilSamples, &'b mut WorldRays),
+}
+
 /// The constants of one rig's chain: an analytic cone in the identity pose, no occluders.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ConeChain {
@@ -158,6 +246,7 @@ pub struct ConeChain {
     lens_z: f64,
     focal: f64,
     lens_r2: f64,
+    stop_a: f64,
     stop_a2: f64,
     stop_z: f64,
     s_i: f64,
@@ -251,6 +340,7 @@ impl ConeChain {
             lens_z: cam.lens_z_system,
             focal: cam.lens.focal_length_mm,
             lens_r2: cam.lens.clear_radius_mm * cam.lens.clear_radius_mm,
+            stop_a: cam.stop.radius_mm,
             stop_a2: cam.stop.radius_mm * cam.stop.radius_mm,
             stop_z: cam.stop.z_mm,
             s_i: cam.sensor.distance_mm,
@@ -497,6 +587,33 @@ impl ConeChain {
     /// fused multiply-add on its own (`crates/trace/tests/batch_equivalence.rs` checks the
     /// copy the test machine runs against the general path, ray by ray).
     pub fn forward(&self, rays: RaySlices<'_>, out: &mut ChainOutput) {
+        self.run(Job::Forward(rays, out));
+    }
+
+    /// [`Self::forward`] compiled for the target the crate is compiled for, whatever the CPU
+    /// (public so that tests can compare it with the copy `forward` dispatches to).
+    pub fn forward_portable(&self, rays: RaySlices<'_>, out: &mut ChainOutput) {
+        self.forward_with(Portable, rays, out);
+    }
+
+    /// The backward chain of `Camera::pupil_ray` and `katoptra_trace::path::backward_path`
+    /// for up to [`BACKWARD_BATCH`] samples (`count`; the other lanes are computed and left
+    /// unread): the sensor point, the stop point, the lens crossing and its object-space
+    /// ray, the lens rim, the cone, the reflection. For every sample not marked
+    /// [`BackwardStatus::Fallback`], bit for bit what the one-sample path computes (same
+    /// operations in the same order; `crates/trace/tests/batch_equivalence.rs` checks it
+    /// sample by sample through `katoptra_trace::render`). Dispatched like [`Self::forward`].
+    pub fn backward(&self, samples: &PupilSamples, out: &mut WorldRays) {
+        self.run(Job::Backward(samples, out));
+    }
+
+    /// [`Self::backward`] compiled for the crate's target, whatever the CPU (for tests).
+    pub fn backward_portable(&self, samples: &PupilSamples, out: &mut WorldRays) {
+        self.backward_with(Portable, samples, out);
+    }
+
+    /// Runs `job` with the kernel copy for this CPU.
+    fn run(&self, job: Job<'_, '_>) {
         #[cfg(target_arch = "x86_64")]
         if let Some(avx2) = Avx2::detect() {
             // One of the workspace's three `unsafe`s (the others: the `avx` module of
@@ -505,24 +622,136 @@ impl ConeChain {
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.
             unsafe {
-                self.forward_avx2(avx2, rays, out);
+                self.run_avx2(avx2, job);
             }
             return;
         }
-        self.forward_portable(rays, out);
+        match job {
+            Job::Forward(rays, out) => self.forward_with(Portable, rays, out),
+            Job::Backward(samples, out) => self.backward_with(Portable, samples, out),
+        }
     }
 
-    /// [`Self::forward`] for CPUs with AVX2 and FMA.
+    /// [`Self::run`] for CPUs with AVX2 and FMA.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    fn forward_avx2(&self, avx2: Avx2, rays: RaySlices<'_>, out: &mut ChainOutput) {
-        self.forward_with(avx2, rays, out);
+    fn run_avx2(&self, avx2: Avx2, job: Job<'_, '_>) {
+        match job {
+            Job::Forward(rays, out) => self.forward_with(avx2, rays, out),
+            Job::Backward(samples, out) => self.backward_with(avx2, samples, out),
+        }
     }
 
-    /// [`Self::forward`] compiled for the target the crate is compiled for, whatever the CPU
-    /// (public so that tests can compare it with the copy `forward` dispatches to).
-    pub fn forward_portable(&self, rays: RaySlices<'_>, out: &mut ChainOutput) {
-        self.forward_with(Portable, rays, out);
+    /// Both packets of [`Self::backward`], computing with `isa`.
+    #[inline(always)]
+    fn backward_with<I: Isa>(&self, isa: I, samples: &PupilSamples, out: &mut WorldRays) {
+        for i in (0..BACKWARD_BATCH).step_by(LANES) {
+            let lanes = |v: &[f64; BACKWARD_BATCH]| {
+                let a: &[f64; LANES] = v[i..i + LANES].try_into().expect("a full packet");
+                V::new_in(isa, *a)
+            };
+            let (status, ray) = self.backward_packet(
+                isa,
+                [lanes(&samples.pixel_x), lanes(&samples.pixel_y)],
+                [lanes(&samples.stop_x), lanes(&samples.stop_y)],
+            );
+            for (dst, code) in out.status[i..i + LANES].iter_mut().zip(status.to_array()) {
+                *dst = BackwardStatus::from_code(code.to_bits() as u8);
+            }
+            for (dst, v) in [
+                &mut out.ox,
+                &mut out.oy,
+                &mut out.oz,
+                &mut out.dx,
+                &mut out.dy,
+                &mut out.dz,
+            ]
+            .into_iter()
+            .zip(ray)
+            {
+                dst[i..i + LANES].copy_from_slice(&v.to_array());
+            }
+        }
+    }
+
+    /// One packet of [`Self::backward`]: the status codes (as f64 bits) and the world ray.
+    #[inline(always)]
+    fn backward_packet<I: Isa>(
+        &self,
+        isa: I,
+        pixel: [V<I>; 2],
+        stop_unit: [V<I>; 2],
+    ) -> (V<I>, [V<I>; 6]) {
+        let splat = |x: f64| V::splat_in(isa, x);
+        let code = |s: BackwardStatus| splat(f64::from_bits(u64::from(s as u8)));
+        let [pixel_x, pixel_y] = pixel;
+        // `Sensor::pixel_to_sensor`.
+        let s_x = -(pixel_x - splat(self.c_x)) * splat(self.pitch_x);
+        let s_y = -(pixel_y - splat(self.c_y)) * splat(self.pitch_y);
+        // `Camera::pupil_ray_from_sensor`: the stop point, then `crossing_through_stop`'s
+        // lens crossing `p` and object-space slope `u` (its three stop positions).
+        let a = splat(self.stop_a);
+        let (q_x, q_y) = (stop_unit[0] * a, stop_unit[1] * a);
+        let (f, s_i, z_s) = (self.focal, self.s_i, self.stop_z);
+        let focal = splat(f);
+        let mut conjugate = false;
+        let (p_x, p_y, u_x, u_y) = if z_s == 0.0 {
+            let s_i = splat(s_i);
+            let (ui_x, ui_y) = ((s_x - q_x) / s_i, (s_y - q_y) / s_i);
+            (q_x, q_y, ui_x + q_x / focal, ui_y + q_y / focal)
+        } else if z_s < 0.0 {
+            let depth = -z_s;
+            conjugate = (s_i - depth).abs() < 1e-12 * s_i;
+            let (gap, depth) = (splat(s_i - depth), splat(depth));
+            let (ui_x, ui_y) = ((s_x - q_x) / gap, (s_y - q_y) / gap);
+            let (p_x, p_y) = (q_x - ui_x * depth, q_y - ui_y * depth);
+            (p_x, p_y, ui_x + p_x / focal, ui_y + p_y / focal)
+        } else {
+            let m = 1.0 - s_i / f;
+            let den = z_s * m + s_i;
+            conjugate = den.abs() < 1e-12 * s_i;
+            let (m, den, z_s) = (splat(m), splat(den), splat(z_s));
+            let (u_x, u_y) = ((s_x - q_x * m) / den, (s_y - q_y * m) / den);
+            (q_x + u_x * z_s, q_y + u_y * z_s, u_x, u_y)
+        };
+        let rim = (p_x * p_x + p_y * p_y).simd_gt(splat(self.lens_r2));
+        // `Vec3::new(-u_x, -u_y, 1).normalize()` (nalgebra: the squares summed in order,
+        // each component divided by the norm).
+        let (mx, my) = (-u_x, -u_y);
+        let one = splat(1.0);
+        let norm = (mx * mx + my * my + one * one).sqrt();
+        let d = [mx / norm, my / norm, one / norm];
+        let o = [p_x, p_y, splat(self.lens_z)];
+        // `backward_path`: the first segment to the mirror (`t_max` infinite), a front hit
+        // reflects, and the reflected ray leaves (the cone cannot be met again).
+        let h = self.cone_hit(isa, o, d, splat(f64::INFINITY));
+        let [dx, dy, dz] = d;
+        let dn = dx * h.nx + dy * h.ny + dz * h.nz;
+        let s2 = splat(2.0) * dn;
+        let (rx, ry, rz) = (dx - h.nx * s2, dy - h.ny * s2, dz - h.nz * s2);
+        let front = h.front;
+        let ray = [
+            front.select(h.px, o[0]),
+            front.select(h.py, o[1]),
+            front.select(h.pz, o[2]),
+            front.select(rx, dx),
+            front.select(ry, dy),
+            front.select(rz, dz),
+        ];
+        let mut status = front.select(
+            code(BackwardStatus::Reflected),
+            code(BackwardStatus::Unreflected),
+        );
+        status = h
+            .absorber
+            .select(code(BackwardStatus::MirrorAbsorber), status);
+        status = h.back.select(code(BackwardStatus::MirrorBack), status);
+        status = h.undecided.select(code(BackwardStatus::Fallback), status);
+        status = rim.select(code(BackwardStatus::LensRim), status);
+        if conjugate {
+            status = code(BackwardStatus::Stop);
+        }
+        (status, ray)
     }
 
     /// The loop of both copies, over packets, computing with `isa`.

@@ -15,12 +15,13 @@
 //! and jitters are hashes of the sample index and two per-pixel pattern seeds drawn from the
 //! tile's random stream, so they need no storage.
 
-use crate::fate::PathClass;
+use crate::fate::{BlockReason, Fate, PathClass};
 use crate::path::{PathEnd, backward_path, camera_reject_fate};
 use crate::rng::{Stream, chunk_rng};
+use katoptra_optics::packet::{BACKWARD_BATCH, BackwardStatus, ConeChain, PupilSamples, WorldRays};
 use katoptra_optics::sampling::concentric_disk;
 use katoptra_optics::world::{Rgb, World};
-use katoptra_optics::{Rig, Sensor, Vec2, Vec3};
+use katoptra_optics::{Ray, Rig, Sensor, Vec2, Vec3};
 use rand::RngExt;
 
 /// Side of the square tiles the sensor is split into (the last row and column of tiles may
@@ -193,22 +194,83 @@ pub fn trace_render_sample(rig: &Rig, world: &World, pixel: Vec2, stop_unit: Vec
             ray, throughput, ..
         } => {
             let class = end.fate(rig.camera.sensor.image_offset_mm(pixel)).class();
-            let seen = world.trace(&ray).radiance;
-            let norm = ray.dir.norm();
-            RenderSample {
-                class,
-                radiance: seen.map(|c| c * throughput),
-                world_dir: if norm > 0.0 {
-                    ray.dir / norm
-                } else {
-                    Vec3::zeros()
-                },
-            }
+            leaving_sample(world, &ray, class, throughput)
         }
         other => RenderSample {
             class: other.fate(Vec2::zeros()).class(),
             ..RenderSample::NOTHING
         },
+    }
+}
+
+/// The sample of a path that leaves into the world along `ray` with `throughput`.
+#[inline]
+fn leaving_sample(world: &World, ray: &Ray, class: PathClass, throughput: f64) -> RenderSample {
+    let seen = world.trace(ray).radiance;
+    let norm = ray.dir.norm();
+    RenderSample {
+        class,
+        radiance: seen.map(|c| c * throughput),
+        world_dir: if norm > 0.0 {
+            ray.dir / norm
+        } else {
+            Vec3::zeros()
+        },
+    }
+}
+
+/// [`trace_render_sample`] for the samples `0..count` of `samples` (`count <=
+/// BACKWARD_BATCH`), into `out[..count]`: through `chain`'s packets where the rig has one
+/// (an analytic cone in the identity pose, no occluders), the samples the packets leave
+/// undecided and every sample of other rigs one by one. The same bits either way
+/// (`crates/trace/tests/batch_equivalence.rs`).
+pub fn trace_render_batch(
+    rig: &Rig,
+    chain: Option<&ConeChain>,
+    world: &World,
+    samples: &PupilSamples,
+    count: usize,
+    out: &mut [RenderSample; BACKWARD_BATCH],
+) {
+    let count = count.min(BACKWARD_BATCH);
+    let pixel = |j: usize| Vec2::new(samples.pixel_x[j], samples.pixel_y[j]);
+    let stop = |j: usize| Vec2::new(samples.stop_x[j], samples.stop_y[j]);
+    let Some(chain) = chain else {
+        for (j, o) in out.iter_mut().enumerate().take(count) {
+            *o = trace_render_sample(rig, world, pixel(j), stop(j));
+        }
+        return;
+    };
+    let mut rays = WorldRays::default();
+    chain.backward(samples, &mut rays);
+    let blocked = |reason| RenderSample {
+        class: Fate::Blocked(reason).class(),
+        ..RenderSample::NOTHING
+    };
+    for (j, o) in out.iter_mut().enumerate().take(count) {
+        let ray = || {
+            Ray::new(
+                Vec3::new(rays.ox[j], rays.oy[j], rays.oz[j]),
+                Vec3::new(rays.dx[j], rays.dy[j], rays.dz[j]),
+            )
+        };
+        *o = match rays.status[j] {
+            BackwardStatus::Reflected => {
+                // As `backward_path`: the throughput `1 * reflectance`, the fate from the
+                // mirror point (the reflected ray's origin).
+                let offset = rig.camera.sensor.image_offset_mm(pixel(j));
+                let class = Fate::reflected(Vec2::new(rays.ox[j], rays.oy[j]), offset).class();
+                leaving_sample(world, &ray(), class, rig.mirror.reflectance)
+            }
+            BackwardStatus::Unreflected => {
+                leaving_sample(world, &ray(), Fate::Unreflected.class(), 1.0)
+            }
+            BackwardStatus::MirrorBack => blocked(BlockReason::MirrorBack),
+            BackwardStatus::MirrorAbsorber => blocked(BlockReason::MirrorAbsorber),
+            BackwardStatus::LensRim => blocked(BlockReason::LensRim),
+            BackwardStatus::Stop => blocked(BlockReason::Stop),
+            BackwardStatus::Fallback => trace_render_sample(rig, world, pixel(j), stop(j)),
+        };
     }
 }
 
@@ -385,6 +447,8 @@ fn stream_seeds(pattern: u32) -> [u32; 5] {
 
 /// Samples per [`Cmj::sample_batch`] call.
 pub const CMJ_BATCH: usize = 16;
+// `render_tile` hands each batch of patterns to `trace_render_batch` whole.
+const _: () = assert!(CMJ_BATCH == BACKWARD_BATCH);
 
 impl Cmj {
     /// The patterns of `n_samples >= 1` samples.
@@ -543,6 +607,7 @@ pub fn render_tile(
 ) {
     let spp = settings.spp.max(1);
     let cmj = Cmj::new(spp);
+    let chain = ConeChain::new(rig);
     let mut rng = chunk_rng(settings.seed, Stream::Render, tile.index);
     let t = tile.full;
     for y in t.y0..t.y0 + t.height {
@@ -555,6 +620,8 @@ pub fn render_tile(
             // `pixel_sample`'s numbers, the patterns drawn `CMJ_BATCH` samples at a time.
             let ([mut ax, mut ay], [mut px, mut py]) =
                 ([[0.0; CMJ_BATCH]; 2], [[0.0; CMJ_BATCH]; 2]);
+            let mut batch = PupilSamples::default();
+            let mut out = [RenderSample::NOTHING; BACKWARD_BATCH];
             for s0 in (0..spp).step_by(CMJ_BATCH) {
                 let count = ((spp - s0) as usize).min(CMJ_BATCH);
                 cmj.sample_batch(s0, count, patterns[0], &mut ax, &mut ay);
@@ -562,8 +629,13 @@ pub fn render_tile(
                 for j in 0..count {
                     let (offset, stop_unit) =
                         pixel_sample_from(Vec2::new(ax[j], ay[j]), Vec2::new(px[j], py[j]));
-                    let sample = trace_render_sample(rig, world, centre + offset, stop_unit);
-                    sink(x, y, &sample);
+                    let p = centre + offset;
+                    (batch.pixel_x[j], batch.pixel_y[j]) = (p.x, p.y);
+                    (batch.stop_x[j], batch.stop_y[j]) = (stop_unit.x, stop_unit.y);
+                }
+                trace_render_batch(rig, chain.as_ref(), world, &batch, count, &mut out);
+                for sample in &out[..count] {
+                    sink(x, y, sample);
                 }
             }
         }

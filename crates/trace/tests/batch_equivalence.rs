@@ -186,3 +186,145 @@ fn a_ray_tangent_to_the_cone_at_an_exact_double_root() {
     }
     check(&rig, &buf);
 }
+
+/// The backward chain (`ConeChain::backward`, through `render::trace_render_batch`) gives
+/// every render sample bit for bit what `render::trace_render_sample` gives it: class,
+/// radiance and world direction, for rigs with the stop at, in front of and behind the lens,
+/// a sharp and a truncated tip, a small and a wide pupil, a reflectance below 1, a stop
+/// conjugate to the sensor, the lens centre at the tip (where the kernel hands samples
+/// back), the lens far enough below for rays to miss the mirror, and sensor points inside
+/// and outside the image circle.
+#[test]
+fn backward_chain_matches_the_one_sample_path_bit_for_bit() {
+    use katoptra_optics::mirror::{Cone, MirrorGeometry, MirrorShape};
+    use katoptra_optics::packet::{BACKWARD_BATCH, BackwardStatus, PupilSamples, WorldRays};
+    use katoptra_optics::sampling::concentric_disk;
+    use katoptra_optics::world::{Pattern, StripeAxis, Stripes, World, WorldObject};
+    use katoptra_trace::render::{RenderSample, trace_render_batch, trace_render_sample};
+
+    let stripes = Stripes::new(
+        StripeAxis::V,
+        vec![40.0, 30.0, 50.0],
+        vec![[0.9, 0.1, 0.1], [0.1, 0.9, 0.1], [0.1, 0.1, 0.9]],
+        3.0,
+    )
+    .unwrap();
+    let world = World {
+        environment: Some(Pattern::Graticule {
+            spacing: [10.0, 5.0],
+            line_width: 0.3,
+            line: [0.8; 3],
+            background: [0.05; 3],
+        }),
+        objects: vec![
+            WorldObject::cylinder_arc(
+                "stripes",
+                1000.0,
+                -470.0,
+                180.0,
+                [-90.0, 90.0],
+                Pattern::Stripes(stripes),
+            )
+            .unwrap(),
+        ],
+    };
+    let s_i = common::focus(1000.0);
+    // The stop in front at the sensor's conjugate: `z_s (1 - s_i / f) + s_i = 0`.
+    let conjugate_z = -s_i / (1.0 - s_i / 6.0);
+    let mut rigs = vec![];
+    for (lens_from_tip, f_number, stop_z) in [
+        (6.0, 11.0, 0.0),
+        (0.0, 11.0, 0.0),
+        (3.0, 11.0, 3.0),
+        (6.0, 1.2, 3.0),
+        (6.0, 2.0, -3.0),
+        (6.0, 11.0, -6.0),
+        (6.0, 11.0, conjugate_z),
+        // The lens 100 mm below the tip: the outer pixels' rays pass the cone's rim.
+        (100.0, 11.0, 0.0),
+    ] {
+        rigs.push(common::prototype(lens_from_tip, f_number, stop_z, s_i));
+    }
+    let mut truncated = common::prototype(6.0, 1.2, 0.0, s_i);
+    truncated.mirror.geometry = MirrorGeometry::Analytic(MirrorShape::Cone(Cone::new(
+        106.6_f64.to_radians(),
+        40.0,
+        0.4,
+    )));
+    truncated.mirror.reflectance = 0.85;
+    rigs.push(truncated);
+
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(21);
+    let mut by_status = [0usize; 7];
+    for (k, rig) in rigs.iter().enumerate() {
+        let chain = ConeChain::new(rig).expect("a chain rig");
+        for batch_index in 0..1_500 {
+            let mut samples = PupilSamples::default();
+            for j in 0..BACKWARD_BATCH {
+                samples.pixel_x[j] = -50.0 + 868.0 * rng.random::<f64>();
+                samples.pixel_y[j] = -50.0 + 593.0 * rng.random::<f64>();
+                // Inside the disc, and on its rim and at its centre now and then.
+                let u = katoptra_optics::Vec2::new(rng.random::<f64>(), rng.random::<f64>());
+                let mut q = concentric_disk(u);
+                match rng.random_range(0..16) {
+                    0 => q = q.normalize(),
+                    1 => q = katoptra_optics::Vec2::zeros(),
+                    _ => {}
+                }
+                (samples.stop_x[j], samples.stop_y[j]) = (q.x, q.y);
+            }
+            // The dispatched kernel and the portable one: the same bits.
+            let (mut a, mut b) = (WorldRays::default(), WorldRays::default());
+            chain.backward(&samples, &mut a);
+            chain.backward_portable(&samples, &mut b);
+            assert_eq!(a.status, b.status);
+            for (x, y) in [
+                (a.ox, b.ox),
+                (a.oy, b.oy),
+                (a.oz, b.oz),
+                (a.dx, b.dx),
+                (a.dy, b.dy),
+                (a.dz, b.dz),
+            ] {
+                assert_eq!(x.map(f64::to_bits), y.map(f64::to_bits), "rig {k}");
+            }
+            for &s in &a.status {
+                by_status[s as usize] += 1;
+            }
+            // Every count, so the lanes beyond it are computed and left unread.
+            let count = 1 + batch_index % BACKWARD_BATCH;
+            let mut out = [trace_render_sample(rig, &world, Default::default(), Default::default());
+                BACKWARD_BATCH];
+            trace_render_batch(rig, Some(&chain), &world, &samples, count, &mut out);
+            for (j, got) in out.iter().enumerate().take(count) {
+                let pixel = katoptra_optics::Vec2::new(samples.pixel_x[j], samples.pixel_y[j]);
+                let stop = katoptra_optics::Vec2::new(samples.stop_x[j], samples.stop_y[j]);
+                let want: RenderSample = trace_render_sample(rig, &world, pixel, stop);
+                assert_eq!(
+                    got.class, want.class,
+                    "rig {k}, pixel {pixel:?}, stop {stop:?}"
+                );
+                assert_eq!(
+                    got.radiance.map(f64::to_bits),
+                    want.radiance.map(f64::to_bits),
+                    "rig {k}, pixel {pixel:?}, stop {stop:?}"
+                );
+                assert_eq!(
+                    [got.world_dir.x, got.world_dir.y, got.world_dir.z].map(f64::to_bits),
+                    [want.world_dir.x, want.world_dir.y, want.world_dir.z].map(f64::to_bits),
+                    "rig {k}, pixel {pixel:?}, stop {stop:?}"
+                );
+            }
+        }
+    }
+    let n = |s: BackwardStatus| by_status[s as usize];
+    assert!(
+        n(BackwardStatus::Reflected) > 50_000
+            && n(BackwardStatus::Unreflected) > 1_000
+            && n(BackwardStatus::LensRim) > 1_000
+            && n(BackwardStatus::MirrorAbsorber) > 100
+            && n(BackwardStatus::Fallback) > 100
+            && n(BackwardStatus::Stop) == 1_500 * BACKWARD_BATCH,
+        "statuses not all reached: {by_status:?}"
+    );
+}
