@@ -173,7 +173,13 @@ mod tests {
             );
         };
         let up = |x: f64| f64::from_bits(x.to_bits() + 1);
-        let down = |x: f64| f64::from_bits(x.to_bits() - 1);
+        let down = |x: f64| {
+            if x > 0.0 {
+                f64::from_bits(x.to_bits() - 1)
+            } else {
+                x
+            }
+        };
         for b in [
             TAU_F,
             240.0,
@@ -184,7 +190,7 @@ mod tests {
             f64::MIN_POSITIVE,
         ] {
             for a in [0.0, b, 2.0 * b, 3.0 * b, b * 0.5] {
-                for x in [a, up(a), down(a).max(0.0), f64::MIN_POSITIVE] {
+                for x in [a, up(a), down(a), f64::MIN_POSITIVE] {
                     same(x, b);
                     same(-x, b);
                 }

@@ -8,6 +8,14 @@ use std::f64::consts::FRAC_PI_4;
 /// Between Disk and Square", JGT 2(3), 1997; pbrt-v4 `SampleUniformDiskConcentric`).
 /// Area-preserving up to the constant `pi`, so uniform (and stratified) square samples stay
 /// uniform (and stratified) on the disk.
+///
+/// The angle is `theta = phi` in the wedges about the x axis and `pi/2 - phi` in those about
+/// the y axis, with `|phi| <= pi/4`; the second is written with `cos(pi/2 - phi) = sin phi`
+/// and `sin(pi/2 - phi) = cos phi`, so the sine and cosine are only ever needed within
+/// `pi/4` of 0. There the `libm` crate's `sincos` (FreeBSD msun's `__kernel_sin` and
+/// `__kernel_cos`, errors below 1 ulp) needs no argument reduction: a third of the cost of
+/// the platform's `sin_cos` in a render sample (docs/performance.md), and the same bits on
+/// every platform, since it is Rust code and not the system's libm.
 #[inline]
 pub fn concentric_disk(u: Vec2) -> Vec2 {
     let ox = 2.0 * u.x - 1.0;
@@ -15,13 +23,13 @@ pub fn concentric_disk(u: Vec2) -> Vec2 {
     if ox == 0.0 && oy == 0.0 {
         return Vec2::zeros();
     }
-    let (r, theta) = if ox.abs() > oy.abs() {
-        (ox, FRAC_PI_4 * (oy / ox))
+    if ox.abs() > oy.abs() {
+        let (s, c) = libm::sincos(FRAC_PI_4 * (oy / ox));
+        Vec2::new(ox * c, ox * s)
     } else {
-        (oy, std::f64::consts::FRAC_PI_2 - FRAC_PI_4 * (ox / oy))
-    };
-    let (s, c) = theta.sin_cos();
-    Vec2::new(r * c, r * s)
+        let (s, c) = libm::sincos(FRAC_PI_4 * (ox / oy));
+        Vec2::new(oy * s, oy * c)
+    }
 }
 
 /// A gnomonic (central) chart of directions about a unit axis `w`: the direction of chart
@@ -100,6 +108,48 @@ mod tests {
             (frac - 0.5).abs() < 5.0 * 0.5 / (n as f64).sqrt(),
             "fraction {frac}"
         );
+    }
+
+    /// The map as Shirley and Chiu (and pbrt-v4) write it, `theta = pi/2 - phi` in the wedges
+    /// about the y axis and the platform's `sin_cos`, agrees with `concentric_disk` to within
+    /// a few ulp of 1 (each side rounds the angle and the sine and cosine within an ulp or
+    /// two): over random points, the wedges' borders `|ox| = |oy|`, the axes and the corners.
+    #[test]
+    fn concentric_disk_is_shirley_and_chius_map() {
+        let textbook = |u: Vec2| {
+            let (ox, oy) = (2.0 * u.x - 1.0, 2.0 * u.y - 1.0);
+            if ox == 0.0 && oy == 0.0 {
+                return Vec2::zeros();
+            }
+            let (r, theta) = if ox.abs() > oy.abs() {
+                (ox, FRAC_PI_4 * (oy / ox))
+            } else {
+                (oy, std::f64::consts::FRAC_PI_2 - FRAC_PI_4 * (ox / oy))
+            };
+            let (s, c) = theta.sin_cos();
+            Vec2::new(r * c, r * s)
+        };
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        let mut points: Vec<Vec2> = (0..200_000)
+            .map(|_| Vec2::new(rng.random(), rng.random()))
+            .collect();
+        for i in 0..=64 {
+            let t = i as f64 / 64.0;
+            points.extend([
+                Vec2::new(t, t),
+                Vec2::new(t, 1.0 - t),
+                Vec2::new(t, 0.5),
+                Vec2::new(0.5, t),
+                Vec2::new(t, 0.0),
+                Vec2::new(0.0, t),
+            ]);
+        }
+        let mut worst = 0.0f64;
+        for u in points {
+            let (a, b) = (concentric_disk(u), textbook(u));
+            worst = worst.max((a - b).amax());
+        }
+        assert!(worst <= 4.0 * f64::EPSILON, "largest difference {worst:e}");
     }
 
     #[test]

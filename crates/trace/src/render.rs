@@ -220,7 +220,8 @@ fn leaving_sample(world: &World, ray: &Ray, class: PathClass, throughput: f64) -
 }
 
 /// [`trace_render_sample`] for the samples `0..count` of `samples` (`count <=
-/// BACKWARD_BATCH`), into `out[..count]`: through `chain`'s packets where the rig has one
+/// BACKWARD_BATCH`), each handed to `sink(j, sample)` in order: through `chain`'s packets
+/// where the rig has one
 /// (an analytic cone in the identity pose, no occluders), the samples the packets leave
 /// undecided and every sample of other rigs one by one. The same bits either way
 /// (`crates/trace/tests/batch_equivalence.rs`).
@@ -230,14 +231,14 @@ pub fn trace_render_batch(
     world: &World,
     samples: &PupilSamples,
     count: usize,
-    out: &mut [RenderSample; BACKWARD_BATCH],
+    mut sink: impl FnMut(usize, &RenderSample),
 ) {
     let count = count.min(BACKWARD_BATCH);
     let pixel = |j: usize| Vec2::new(samples.pixel_x[j], samples.pixel_y[j]);
     let stop = |j: usize| Vec2::new(samples.stop_x[j], samples.stop_y[j]);
     let Some(chain) = chain else {
-        for (j, o) in out.iter_mut().enumerate().take(count) {
-            *o = trace_render_sample(rig, world, pixel(j), stop(j));
+        for j in 0..count {
+            sink(j, &trace_render_sample(rig, world, pixel(j), stop(j)));
         }
         return;
     };
@@ -247,14 +248,14 @@ pub fn trace_render_batch(
         class: Fate::Blocked(reason).class(),
         ..RenderSample::NOTHING
     };
-    for (j, o) in out.iter_mut().enumerate().take(count) {
+    for j in 0..count {
         let ray = || {
             Ray::new(
                 Vec3::new(rays.ox[j], rays.oy[j], rays.oz[j]),
                 Vec3::new(rays.dx[j], rays.dy[j], rays.dz[j]),
             )
         };
-        *o = match rays.status[j] {
+        let sample = match rays.status[j] {
             BackwardStatus::Reflected => {
                 // As `backward_path`: the throughput `1 * reflectance`, the fate from the
                 // mirror point (the reflected ray's origin).
@@ -271,6 +272,7 @@ pub fn trace_render_batch(
             BackwardStatus::Stop => blocked(BlockReason::Stop),
             BackwardStatus::Fallback => trace_render_sample(rig, world, pixel(j), stop(j)),
         };
+        sink(j, &sample);
     }
 }
 
@@ -621,7 +623,6 @@ pub fn render_tile(
             let ([mut ax, mut ay], [mut px, mut py]) =
                 ([[0.0; CMJ_BATCH]; 2], [[0.0; CMJ_BATCH]; 2]);
             let mut batch = PupilSamples::default();
-            let mut out = [RenderSample::NOTHING; BACKWARD_BATCH];
             for s0 in (0..spp).step_by(CMJ_BATCH) {
                 let count = ((spp - s0) as usize).min(CMJ_BATCH);
                 cmj.sample_batch(s0, count, patterns[0], &mut ax, &mut ay);
@@ -633,10 +634,9 @@ pub fn render_tile(
                     (batch.pixel_x[j], batch.pixel_y[j]) = (p.x, p.y);
                     (batch.stop_x[j], batch.stop_y[j]) = (stop_unit.x, stop_unit.y);
                 }
-                trace_render_batch(rig, chain.as_ref(), world, &batch, count, &mut out);
-                for sample in &out[..count] {
-                    sink(x, y, sample);
-                }
+                trace_render_batch(rig, chain.as_ref(), world, &batch, count, |_, sample| {
+                    sink(x, y, sample)
+                });
             }
         }
     }

@@ -293,10 +293,13 @@ fn backward_chain_matches_the_one_sample_path_bit_for_bit() {
             }
             // Every count, so the lanes beyond it are computed and left unread.
             let count = 1 + batch_index % BACKWARD_BATCH;
-            let mut out = [trace_render_sample(rig, &world, Default::default(), Default::default());
-                BACKWARD_BATCH];
-            trace_render_batch(rig, Some(&chain), &world, &samples, count, &mut out);
-            for (j, got) in out.iter().enumerate().take(count) {
+            let mut out = vec![];
+            trace_render_batch(rig, Some(&chain), &world, &samples, count, |j, s| {
+                out.push((j, *s))
+            });
+            assert_eq!(out.len(), count);
+            for (i, &(j, got)) in out.iter().enumerate() {
+                assert_eq!(i, j);
                 let pixel = katoptra_optics::Vec2::new(samples.pixel_x[j], samples.pixel_y[j]);
                 let stop = katoptra_optics::Vec2::new(samples.stop_x[j], samples.stop_y[j]);
                 let want: RenderSample = trace_render_sample(rig, &world, pixel, stop);
