@@ -51,27 +51,22 @@ pub enum ChainStatus {
     Fallback = 8,
 }
 
-impl ChainStatus {
-    const ALL: [ChainStatus; 9] = [
-        ChainStatus::Landed,
-        ChainStatus::PathMissed,
-        ChainStatus::MirrorBack,
-        ChainStatus::MirrorAbsorber,
-        ChainStatus::CameraMissed,
-        ChainStatus::Stop,
-        ChainStatus::LensRim,
-        ChainStatus::OffSensor,
-        ChainStatus::Fallback,
-    ];
-
-    #[inline]
-    pub fn from_code(code: u8) -> ChainStatus {
-        Self::ALL
-            .get(code as usize)
-            .copied()
-            .unwrap_or(ChainStatus::Fallback)
-    }
+/// `from_code` for a `#[repr(u8)]` status enum, its variants listed in code order: the
+/// status a kernel's code means, `Fallback` for any other byte.
+macro_rules! status_codes {
+    ($status:ident: $($variant:ident),+) => {
+        impl $status {
+            #[inline]
+            pub fn from_code(code: u8) -> $status {
+                const ALL: &[$status] = &[$($status::$variant),+];
+                ALL.get(code as usize).copied().unwrap_or($status::Fallback)
+            }
+        }
+    };
 }
+
+status_codes!(ChainStatus: Landed, PathMissed, MirrorBack, MirrorAbsorber, CameraMissed, Stop,
+    LensRim, OffSensor, Fallback);
 
 /// Rays in structure-of-arrays form (system frame); all slices have one length.
 #[derive(Clone, Copy, Debug)]
@@ -167,25 +162,8 @@ pub enum BackwardStatus {
     Fallback = 6,
 }
 
-impl BackwardStatus {
-    const ALL: [BackwardStatus; 7] = [
-        BackwardStatus::Reflected,
-        BackwardStatus::Unreflected,
-        BackwardStatus::MirrorBack,
-        BackwardStatus::MirrorAbsorber,
-        BackwardStatus::LensRim,
-        BackwardStatus::Stop,
-        BackwardStatus::Fallback,
-    ];
-
-    #[inline]
-    fn from_code(code: u8) -> BackwardStatus {
-        Self::ALL
-            .get(code as usize)
-            .copied()
-            .unwrap_or(BackwardStatus::Fallback)
-    }
-}
+status_codes!(BackwardStatus: Reflected, Unreflected, MirrorBack, MirrorAbsorber, LensRim, Stop,
+    Fallback);
 
 /// Backward samples for [`ConeChain::backward`]: sensor positions (pixel coordinates,
 /// fractional) and stop points (unit disc), the arguments of `Camera::pupil_ray`.
@@ -830,6 +808,47 @@ impl ConeChain {
                 lens_x[j] = vals[4][l];
                 lens_y[j] = vals[5][l];
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `from_code` lists the variants in the order of their codes, and maps every other byte
+    /// to `Fallback`.
+    #[test]
+    fn status_codes_round_trip() {
+        let chain = [
+            ChainStatus::Landed,
+            ChainStatus::PathMissed,
+            ChainStatus::MirrorBack,
+            ChainStatus::MirrorAbsorber,
+            ChainStatus::CameraMissed,
+            ChainStatus::Stop,
+            ChainStatus::LensRim,
+            ChainStatus::OffSensor,
+            ChainStatus::Fallback,
+        ];
+        for s in chain {
+            assert_eq!(ChainStatus::from_code(s as u8), s);
+        }
+        let backward = [
+            BackwardStatus::Reflected,
+            BackwardStatus::Unreflected,
+            BackwardStatus::MirrorBack,
+            BackwardStatus::MirrorAbsorber,
+            BackwardStatus::LensRim,
+            BackwardStatus::Stop,
+            BackwardStatus::Fallback,
+        ];
+        for s in backward {
+            assert_eq!(BackwardStatus::from_code(s as u8), s);
+        }
+        for code in [9u8, 200, 255] {
+            assert_eq!(ChainStatus::from_code(code), ChainStatus::Fallback);
+            assert_eq!(BackwardStatus::from_code(code), BackwardStatus::Fallback);
         }
     }
 }

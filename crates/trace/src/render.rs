@@ -15,13 +15,13 @@
 //! and jitters are hashes of the sample index and two per-pixel pattern seeds drawn from the
 //! tile's random stream, so they need no storage.
 
-use crate::fate::{BlockReason, Fate, PathClass};
+use crate::fate::{BlockReason, PathClass};
 use crate::path::{PathEnd, backward_path, camera_reject_fate};
 use crate::rng::{Stream, chunk_rng};
 use katoptra_optics::packet::{BACKWARD_BATCH, BackwardStatus, ConeChain, PupilSamples, WorldRays};
 use katoptra_optics::sampling::concentric_disk;
 use katoptra_optics::world::{Rgb, World};
-use katoptra_optics::{Ray, Rig, Sensor, Vec2, Vec3};
+use katoptra_optics::{CameraReject, Ray, Rig, Sensor, Vec2, Vec3};
 use rand::RngExt;
 
 /// Side of the square tiles the sensor is split into (the last row and column of tiles may
@@ -179,22 +179,41 @@ impl RenderSample {
 /// through the stop point `stop_unit` (unit disk) to the world.
 #[inline]
 pub fn trace_render_sample(rig: &Rig, world: &World, pixel: Vec2, stop_unit: Vec2) -> RenderSample {
-    let ray = match rig.camera.pupil_ray(pixel, stop_unit) {
-        Ok(ray) => ray,
-        Err(reject) => {
-            return RenderSample {
-                class: camera_reject_fate(reject).class(),
-                ..RenderSample::NOTHING
-            };
-        }
-    };
-    let end = backward_path(rig, ray);
+    match rig.camera.pupil_ray(pixel, stop_unit) {
+        Ok(ray) => path_sample(rig, world, backward_path(rig, ray), pixel),
+        Err(reject) => rejected_sample(reject),
+    }
+}
+
+/// The sample of a pupil ray the camera rejects.
+#[inline]
+fn rejected_sample(reject: CameraReject) -> RenderSample {
+    RenderSample {
+        class: camera_reject_fate(reject).class(),
+        ..RenderSample::NOTHING
+    }
+}
+
+/// The sample of the backward path `end` from the sensor position `pixel`: what the world
+/// shows along the ray that leaves, times the path's throughput, or nothing.
+#[inline]
+fn path_sample(rig: &Rig, world: &World, end: PathEnd, pixel: Vec2) -> RenderSample {
     match end {
         PathEnd::Leaves {
             ray, throughput, ..
         } => {
             let class = end.fate(rig.camera.sensor.image_offset_mm(pixel)).class();
-            leaving_sample(world, &ray, class, throughput)
+            let seen = world.trace(&ray).radiance;
+            let norm = ray.dir.norm();
+            RenderSample {
+                class,
+                radiance: seen.map(|c| c * throughput),
+                world_dir: if norm > 0.0 {
+                    ray.dir / norm
+                } else {
+                    Vec3::zeros()
+                },
+            }
         }
         other => RenderSample {
             class: other.fate(Vec2::zeros()).class(),
@@ -203,27 +222,12 @@ pub fn trace_render_sample(rig: &Rig, world: &World, pixel: Vec2, stop_unit: Vec
     }
 }
 
-/// The sample of a path that leaves into the world along `ray` with `throughput`.
-#[inline]
-fn leaving_sample(world: &World, ray: &Ray, class: PathClass, throughput: f64) -> RenderSample {
-    let seen = world.trace(ray).radiance;
-    let norm = ray.dir.norm();
-    RenderSample {
-        class,
-        radiance: seen.map(|c| c * throughput),
-        world_dir: if norm > 0.0 {
-            ray.dir / norm
-        } else {
-            Vec3::zeros()
-        },
-    }
-}
-
 /// [`trace_render_sample`] for the samples `0..count` of `samples` (`count <=
 /// BACKWARD_BATCH`), each handed to `sink(j, sample)` in order: through `chain`'s packets
-/// where the rig has one
-/// (an analytic cone in the identity pose, no occluders), the samples the packets leave
-/// undecided and every sample of other rigs one by one. The same bits either way
+/// where the rig has one (an analytic cone in the identity pose, no occluders), and the
+/// samples the packets leave undecided and every sample of other rigs one by one. The
+/// packets' outcomes become the `PathEnd` and camera rejections `backward_path` and
+/// `Camera::pupil_ray` give, so the samples are the same bits either way
 /// (`crates/trace/tests/batch_equivalence.rs`).
 pub fn trace_render_batch(
     rig: &Rig,
@@ -244,32 +248,44 @@ pub fn trace_render_batch(
     };
     let mut rays = WorldRays::default();
     chain.backward(samples, &mut rays);
-    let blocked = |reason| RenderSample {
-        class: Fate::Blocked(reason).class(),
-        ..RenderSample::NOTHING
-    };
     for j in 0..count {
-        let ray = || {
-            Ray::new(
-                Vec3::new(rays.ox[j], rays.oy[j], rays.oz[j]),
-                Vec3::new(rays.dx[j], rays.dy[j], rays.dz[j]),
-            )
+        let ray = Ray::new(
+            Vec3::new(rays.ox[j], rays.oy[j], rays.oz[j]),
+            Vec3::new(rays.dx[j], rays.dy[j], rays.dz[j]),
+        );
+        let end = |reflected: bool| PathEnd::Leaves {
+            ray,
+            reflections: reflected as u32,
+            // The reflected ray starts at the mirror point.
+            last_mirror_xy: if reflected {
+                ray.origin.xy()
+            } else {
+                Vec2::zeros()
+            },
+            // `backward_path`'s `1 * reflectance` per reflection.
+            throughput: if reflected {
+                rig.mirror.reflectance
+            } else {
+                1.0
+            },
         };
         let sample = match rays.status[j] {
-            BackwardStatus::Reflected => {
-                // As `backward_path`: the throughput `1 * reflectance`, the fate from the
-                // mirror point (the reflected ray's origin).
-                let offset = rig.camera.sensor.image_offset_mm(pixel(j));
-                let class = Fate::reflected(Vec2::new(rays.ox[j], rays.oy[j]), offset).class();
-                leaving_sample(world, &ray(), class, rig.mirror.reflectance)
-            }
-            BackwardStatus::Unreflected => {
-                leaving_sample(world, &ray(), Fate::Unreflected.class(), 1.0)
-            }
-            BackwardStatus::MirrorBack => blocked(BlockReason::MirrorBack),
-            BackwardStatus::MirrorAbsorber => blocked(BlockReason::MirrorAbsorber),
-            BackwardStatus::LensRim => blocked(BlockReason::LensRim),
-            BackwardStatus::Stop => blocked(BlockReason::Stop),
+            BackwardStatus::Reflected => path_sample(rig, world, end(true), pixel(j)),
+            BackwardStatus::Unreflected => path_sample(rig, world, end(false), pixel(j)),
+            BackwardStatus::MirrorBack => path_sample(
+                rig,
+                world,
+                PathEnd::Blocked(BlockReason::MirrorBack),
+                pixel(j),
+            ),
+            BackwardStatus::MirrorAbsorber => path_sample(
+                rig,
+                world,
+                PathEnd::Blocked(BlockReason::MirrorAbsorber),
+                pixel(j),
+            ),
+            BackwardStatus::LensRim => rejected_sample(CameraReject::LensRim),
+            BackwardStatus::Stop => rejected_sample(CameraReject::Stop),
             BackwardStatus::Fallback => trace_render_sample(rig, world, pixel(j), stop(j)),
         };
         sink(j, &sample);

@@ -10,7 +10,7 @@
 mod common;
 
 use katoptra_optics::math::direction_from_az_el;
-use katoptra_optics::world::{Pattern, StripeAxis, Stripes, Texture, World, WorldObject};
+use katoptra_optics::world::{Pattern, StripeAxis, Stripes, Texture, WorldObject};
 use katoptra_optics::{Ray, Vec2};
 use katoptra_trace::batch::{ForwardBatch, RayBuffer};
 use katoptra_trace::bench as wl;
@@ -126,38 +126,22 @@ fn tracing_does_not_allocate_per_ray() {
         0.0,
     )
     .unwrap();
-    let world = World {
-        environment: Some(Pattern::Graticule {
-            spacing: [10.0, 5.0],
-            line_width: 0.3,
-            line: [0.8; 3],
-            background: [0.05; 3],
-        }),
-        objects: vec![
-            WorldObject::cylinder_arc(
-                "stripes",
-                1000.0,
-                -470.0,
-                180.0,
-                [-90.0, 90.0],
-                Pattern::Stripes(stripes),
-            )
-            .unwrap(),
-            WorldObject::plane(
-                "board",
-                w,
-                -w,
-                katoptra_optics::Vec3::new(0.0, 0.0, -1.0),
-                400.0,
-                300.0,
-                Pattern::Image {
-                    texture: Arc::new(texture),
-                    scale: 1.0,
-                },
-            )
-            .unwrap(),
-        ],
-    };
+    let mut world = common::stripes_world(stripes);
+    world.objects.push(
+        WorldObject::plane(
+            "board",
+            w,
+            -w,
+            katoptra_optics::Vec3::new(0.0, 0.0, -1.0),
+            400.0,
+            300.0,
+            Pattern::Image {
+                texture: Arc::new(texture),
+                scale: 1.0,
+            },
+        )
+        .unwrap(),
+    );
     let sensor = analytic.camera.sensor;
     let settings = |spp: u32| RenderSettings {
         spp,

@@ -199,7 +199,7 @@ fn backward_chain_matches_the_one_sample_path_bit_for_bit() {
     use katoptra_optics::mirror::{Cone, MirrorGeometry, MirrorShape};
     use katoptra_optics::packet::{BACKWARD_BATCH, BackwardStatus, PupilSamples, WorldRays};
     use katoptra_optics::sampling::concentric_disk;
-    use katoptra_optics::world::{Pattern, StripeAxis, Stripes, World, WorldObject};
+    use katoptra_optics::world::{StripeAxis, Stripes};
     use katoptra_trace::render::{RenderSample, trace_render_batch, trace_render_sample};
 
     let stripes = Stripes::new(
@@ -209,25 +209,7 @@ fn backward_chain_matches_the_one_sample_path_bit_for_bit() {
         3.0,
     )
     .unwrap();
-    let world = World {
-        environment: Some(Pattern::Graticule {
-            spacing: [10.0, 5.0],
-            line_width: 0.3,
-            line: [0.8; 3],
-            background: [0.05; 3],
-        }),
-        objects: vec![
-            WorldObject::cylinder_arc(
-                "stripes",
-                1000.0,
-                -470.0,
-                180.0,
-                [-90.0, 90.0],
-                Pattern::Stripes(stripes),
-            )
-            .unwrap(),
-        ],
-    };
+    let world = common::stripes_world(stripes);
     let s_i = common::focus(1000.0);
     // The stop in front at the sensor's conjugate: `z_s (1 - s_i / f) + s_i = 0`.
     let conjugate_z = -s_i / (1.0 - s_i / 6.0);

@@ -167,3 +167,29 @@ pub fn moments(
         rays: h.len(),
     }
 }
+
+/// The Figure 3 scene's kind of world: a graticule environment (10 x 5 deg, 0.3 deg lines)
+/// and a half-cylinder of radius 1000 mm from z = -470 to 180 mm over azimuths -90..90 deg,
+/// with `stripes` on it.
+pub fn stripes_world(stripes: katoptra_optics::world::Stripes) -> katoptra_optics::world::World {
+    use katoptra_optics::world::{Pattern, World, WorldObject};
+    World {
+        environment: Some(Pattern::Graticule {
+            spacing: [10.0, 5.0],
+            line_width: 0.3,
+            line: [0.8; 3],
+            background: [0.05; 3],
+        }),
+        objects: vec![
+            WorldObject::cylinder_arc(
+                "stripes",
+                1000.0,
+                -470.0,
+                180.0,
+                [-90.0, 90.0],
+                Pattern::Stripes(stripes),
+            )
+            .expect("a valid half-cylinder"),
+        ],
+    }
+}
