@@ -117,6 +117,21 @@ pub struct Camera {
     pupil: EntrancePupil,
 }
 
+/// Where a camera's stop is, with the constants of its backward closed forms
+/// ([`Camera::stop_placement`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum StopPlacement {
+    /// In the lens plane.
+    AtLens,
+    /// Between lens and sensor, `depth` behind the lens; `gap = s_i - depth`.
+    Behind { depth: f64, gap: f64 },
+    /// `z_s` in front of the lens: `m = 1 - s_i / f`, `den = z_s m + s_i`.
+    Front { z_s: f64, m: f64, den: f64 },
+    /// In the sensor plane or imaged onto it: every ray through a sensor point crosses one
+    /// stop point, so no stop point can be chosen (`CameraReject::Stop`).
+    Conjugate,
+}
+
 /// The lens-plane crossing and slopes of one ray through the camera (camera frame).
 #[derive(Clone, Copy, Debug)]
 struct LensCrossing {
@@ -263,50 +278,70 @@ impl Camera {
         })
     }
 
-    /// Lens crossing of the ray from sensor point `s` through the stop point `q_stop` (mm,
-    /// on the stop plane, camera frame). Closed forms of docs/physics.md#backward-rays.
-    fn crossing_through_stop(&self, s: Vec2, q_stop: Vec2) -> Option<LensCrossing> {
+    /// Where the stop is, with the constants of the backward closed forms
+    /// (docs/physics.md#backward-rays): the case analysis of `crossing_through_stop`, shared
+    /// with the packet kernel (`packet::ConeChain`), which keeps it per rig.
+    pub(crate) fn stop_placement(&self) -> StopPlacement {
         let f = self.lens.focal_length_mm;
         let s_i = self.sensor.distance_mm;
         let z_s = self.stop.z_mm;
         if z_s == 0.0 {
-            let p = q_stop;
-            let u_image = (s - p) / s_i;
-            return Some(LensCrossing {
-                p,
-                u_object: self.lens.unrefract_slope(p, u_image),
-                u_image,
-            });
+            return StopPlacement::AtLens;
         }
         if z_s < 0.0 {
-            // Stop between lens and sensor at depth d: the image-space line through S and Q.
             let depth = -z_s;
-            if (s_i - depth).abs() < 1e-12 * s_i {
+            let gap = s_i - depth;
+            if gap.abs() < 1e-12 * s_i {
                 // The stop is in the sensor plane: every ray to S crosses it at S.
-                return None;
+                return StopPlacement::Conjugate;
             }
-            let u_image = (s - q_stop) / (s_i - depth);
-            let p = q_stop - u_image * depth;
-            return Some(LensCrossing {
-                p,
-                u_object: self.lens.unrefract_slope(p, u_image),
-                u_image,
-            });
+            return StopPlacement::Behind { depth, gap };
         }
-        // Stop in front: solve Q = P - z_s u and S = P (1 - s_i/f) + s_i u for P and u.
         let m = 1.0 - s_i / f;
         let den = z_s * m + s_i;
         if den.abs() < 1e-12 * s_i {
             // The stop is conjugate to the sensor: every ray through S crosses one stop point.
-            return None;
+            return StopPlacement::Conjugate;
         }
-        let u_object = (s - q_stop * m) / den;
-        let p = q_stop + u_object * z_s;
-        Some(LensCrossing {
-            p,
-            u_object,
-            u_image: self.lens.refract_slope(p, u_object),
-        })
+        StopPlacement::Front { z_s, m, den }
+    }
+
+    /// Lens crossing of the ray from sensor point `s` through the stop point `q_stop` (mm,
+    /// on the stop plane, camera frame). Closed forms of docs/physics.md#backward-rays.
+    fn crossing_through_stop(&self, s: Vec2, q_stop: Vec2) -> Option<LensCrossing> {
+        match self.stop_placement() {
+            StopPlacement::AtLens => {
+                let p = q_stop;
+                let u_image = (s - p) / self.sensor.distance_mm;
+                Some(LensCrossing {
+                    p,
+                    u_object: self.lens.unrefract_slope(p, u_image),
+                    u_image,
+                })
+            }
+            StopPlacement::Behind { depth, gap } => {
+                // Stop between lens and sensor at depth d: the image-space line through S
+                // and Q.
+                let u_image = (s - q_stop) / gap;
+                let p = q_stop - u_image * depth;
+                Some(LensCrossing {
+                    p,
+                    u_object: self.lens.unrefract_slope(p, u_image),
+                    u_image,
+                })
+            }
+            StopPlacement::Front { z_s, m, den } => {
+                // Stop in front: solve Q = P - z_s u and S = P (1 - s_i/f) + s_i u for P and u.
+                let u_object = (s - q_stop * m) / den;
+                let p = q_stop + u_object * z_s;
+                Some(LensCrossing {
+                    p,
+                    u_object,
+                    u_image: self.lens.refract_slope(p, u_object),
+                })
+            }
+            StopPlacement::Conjugate => None,
+        }
     }
 
     /// Backward: the object-space ray (system frame, unit direction, origin on the lens

@@ -14,7 +14,7 @@
 //! cone is convex toward it, so the general path does not test the mirror again either
 //! (`Mirror::reflects_at_most_once`, docs/physics.md#mirrors, "One reflection").
 
-use crate::camera::Camera;
+use crate::camera::{Camera, StopPlacement};
 #[cfg(target_arch = "x86_64")]
 use crate::lanes::Avx2;
 use crate::lanes::{Isa, Pair, Portable};
@@ -143,7 +143,7 @@ impl ChainOutput {
 pub const BACKWARD_BATCH: usize = 2 * LANES;
 
 /// What became of one backward sample of [`ConeChain::backward`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 #[repr(u8)]
 pub enum BackwardStatus {
     /// Reflected once by the front of the mirror, into the world.
@@ -159,6 +159,7 @@ pub enum BackwardStatus {
     /// `CameraReject::Stop` (a stop conjugate to the sensor: every sample).
     Stop = 5,
     /// Not decided here: trace it through the general path.
+    #[default]
     Fallback = 6,
 }
 
@@ -179,7 +180,7 @@ pub struct PupilSamples {
 /// `Unreflected`, the ray that leaves into the world (system frame): from the mirror point
 /// with the reflected direction, or the camera's ray (origin on the lens plane, unit
 /// direction).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct WorldRays {
     pub status: [BackwardStatus; BACKWARD_BATCH],
     pub ox: [f64; BACKWARD_BATCH],
@@ -188,20 +189,6 @@ pub struct WorldRays {
     pub dx: [f64; BACKWARD_BATCH],
     pub dy: [f64; BACKWARD_BATCH],
     pub dz: [f64; BACKWARD_BATCH],
-}
-
-impl Default for WorldRays {
-    fn default() -> Self {
-        Self {
-            status: [BackwardStatus::Fallback; BACKWARD_BATCH],
-            ox: [0.0; BACKWARD_BATCH],
-            oy: [0.0; BACKWARD_BATCH],
-            oz: [0.0; BACKWARD_BATCH],
-            dx: [0.0; BACKWARD_BATCH],
-            dy: [0.0; BACKWARD_BATCH],
-            dz: [0.0; BACKWARD_BATCH],
-        }
-    }
 }
 
 /// One call's work, for the one dispatch of [`ConeChain::run`].
@@ -227,6 +214,7 @@ pub struct ConeChain {
     stop_a: f64,
     stop_a2: f64,
     stop_z: f64,
+    stop_placement: StopPlacement,
     s_i: f64,
     pitch_x: f64,
     pitch_y: f64,
@@ -261,6 +249,15 @@ struct Hit<I> {
 #[inline(always)]
 fn copysign<I: Isa>(x: V<I>, s: V<I>) -> V<I> {
     x.abs() | (s & s.splat_like(-0.0))
+}
+
+/// `math::reflect` of `d` about the hit's normal, lane by lane: `d - n (2 d.n)` (the same
+/// operations in the same order).
+#[inline(always)]
+fn reflect<I: Isa>(d: [V<I>; 3], h: &Hit<I>) -> [V<I>; 3] {
+    let [dx, dy, dz] = d;
+    let s2 = dx.splat_like(2.0) * (dx * h.nx + dy * h.ny + dz * h.nz);
+    [dx - h.nx * s2, dy - h.ny * s2, dz - h.nz * s2]
 }
 
 /// `|v|_1`, an upper bound of `|v|_2` (used to prove that a tolerance test of the general
@@ -321,6 +318,7 @@ impl ConeChain {
             stop_a: cam.stop.radius_mm,
             stop_a2: cam.stop.radius_mm * cam.stop.radius_mm,
             stop_z: cam.stop.z_mm,
+            stop_placement: cam.stop_placement(),
             s_i: cam.sensor.distance_mm,
             pitch_x: cam.sensor.pitch_x_mm,
             pitch_y: cam.sensor.pitch_y_mm,
@@ -479,9 +477,7 @@ impl ConeChain {
         // First segment: world point to the mirror or the lens plane.
         let t_lens1 = self.t_lens(isa, oz, dz);
         let h = self.cone_hit(isa, o, d, t_lens1);
-        let dn = dx * h.nx + dy * h.ny + dz * h.nz;
-        let s2 = splat(2.0) * dn;
-        let (rx, ry, rz) = (dx - h.nx * s2, dy - h.ny * s2, dz - h.nz * s2);
+        let [rx, ry, rz] = reflect(d, &h);
         // Second segment, after a front reflection: the lens plane (the cone cannot be met
         // again).
         let t_lens2 = self.t_lens(isa, h.pz, rz);
@@ -670,27 +666,28 @@ impl ConeChain {
         // lens crossing `p` and object-space slope `u` (its three stop positions).
         let a = splat(self.stop_a);
         let (q_x, q_y) = (stop_unit[0] * a, stop_unit[1] * a);
-        let (f, s_i, z_s) = (self.focal, self.s_i, self.stop_z);
-        let focal = splat(f);
-        let mut conjugate = false;
-        let (p_x, p_y, u_x, u_y) = if z_s == 0.0 {
-            let s_i = splat(s_i);
-            let (ui_x, ui_y) = ((s_x - q_x) / s_i, (s_y - q_y) / s_i);
-            (q_x, q_y, ui_x + q_x / focal, ui_y + q_y / focal)
-        } else if z_s < 0.0 {
-            let depth = -z_s;
-            conjugate = (s_i - depth).abs() < 1e-12 * s_i;
-            let (gap, depth) = (splat(s_i - depth), splat(depth));
-            let (ui_x, ui_y) = ((s_x - q_x) / gap, (s_y - q_y) / gap);
-            let (p_x, p_y) = (q_x - ui_x * depth, q_y - ui_y * depth);
-            (p_x, p_y, ui_x + p_x / focal, ui_y + p_y / focal)
-        } else {
-            let m = 1.0 - s_i / f;
-            let den = z_s * m + s_i;
-            conjugate = den.abs() < 1e-12 * s_i;
-            let (m, den, z_s) = (splat(m), splat(den), splat(z_s));
-            let (u_x, u_y) = ((s_x - q_x * m) / den, (s_y - q_y * m) / den);
-            (q_x + u_x * z_s, q_y + u_y * z_s, u_x, u_y)
+        let focal = splat(self.focal);
+        let (p_x, p_y, u_x, u_y) = match self.stop_placement {
+            StopPlacement::AtLens => {
+                let s_i = splat(self.s_i);
+                let (ui_x, ui_y) = ((s_x - q_x) / s_i, (s_y - q_y) / s_i);
+                (q_x, q_y, ui_x + q_x / focal, ui_y + q_y / focal)
+            }
+            StopPlacement::Behind { depth, gap } => {
+                let (gap, depth) = (splat(gap), splat(depth));
+                let (ui_x, ui_y) = ((s_x - q_x) / gap, (s_y - q_y) / gap);
+                let (p_x, p_y) = (q_x - ui_x * depth, q_y - ui_y * depth);
+                (p_x, p_y, ui_x + p_x / focal, ui_y + p_y / focal)
+            }
+            StopPlacement::Front { z_s, m, den } => {
+                let (m, den, z_s) = (splat(m), splat(den), splat(z_s));
+                let (u_x, u_y) = ((s_x - q_x * m) / den, (s_y - q_y * m) / den);
+                (q_x + u_x * z_s, q_y + u_y * z_s, u_x, u_y)
+            }
+            StopPlacement::Conjugate => {
+                let stop = code(BackwardStatus::Stop);
+                return (stop, [stop; 6]);
+            }
         };
         let rim = (p_x * p_x + p_y * p_y).simd_gt(splat(self.lens_r2));
         // `Vec3::new(-u_x, -u_y, 1).normalize()` (nalgebra: the squares summed in order,
@@ -704,9 +701,7 @@ impl ConeChain {
         // reflects, and the reflected ray leaves (the cone cannot be met again).
         let h = self.cone_hit(isa, o, d, splat(f64::INFINITY));
         let [dx, dy, dz] = d;
-        let dn = dx * h.nx + dy * h.ny + dz * h.nz;
-        let s2 = splat(2.0) * dn;
-        let (rx, ry, rz) = (dx - h.nx * s2, dy - h.ny * s2, dz - h.nz * s2);
+        let [rx, ry, rz] = reflect(d, &h);
         let front = h.front;
         let ray = [
             front.select(h.px, o[0]),
@@ -726,9 +721,6 @@ impl ConeChain {
         status = h.back.select(code(BackwardStatus::MirrorBack), status);
         status = h.undecided.select(code(BackwardStatus::Fallback), status);
         status = rim.select(code(BackwardStatus::LensRim), status);
-        if conjugate {
-            status = code(BackwardStatus::Stop);
-        }
         (status, ray)
     }
 
