@@ -403,7 +403,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
                     work,
                     json!({
                         "mesh_build_seconds": build_s,
-                        "bvh": if args.stock_bvh { "parry TriMesh BVH (one leaf per triangle)" } else { "fragment BVH (early split clipping)" },
+                        "bvh": if args.stock_bvh { "parry TriMesh BVH (one leaf per triangle)" } else { "fragment BVH (early split clipping), parry's tree traversed 4 boxes at a time" },
                         "bvh_leaves": if args.stock_bvh { triangles } else { fragments },
                         "summary": summary_json(&s),
                         "first_cast": {

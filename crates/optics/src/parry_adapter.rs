@@ -10,11 +10,18 @@
 //! rays converge, and their boxes all contain the apex, so a ray near it tests hundreds of
 //! triangles (docs/performance.md measures both). Leaves are tested with the
 //! Moller-Trumbore ray-triangle test on precomputed edges, both sides.
+//!
+//! parry builds that tree (`Bvh::from_leaves`, binned SAH); the casts traverse it as a
+//! [`WideBvh`], the same tree with two levels per node: four slab tests at a time (256-bit
+//! instructions on CPUs with AVX2), a fixed stack, nearer children first. It finds parry's
+//! traversal's hit bit for bit, and of two triangles hit at exactly the same distance the
+//! one with the smaller index (`tests::wide_bvh_finds_what_parrys_traversal_finds`).
 
+use crate::lanes::{Isa, Lanes, Portable};
 use crate::math::Vec3;
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::math::Vector as PVector;
-use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy, BvhNode};
+use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy, BvhNodeIndex, TraversalAction};
 use parry3d_f64::query::{Ray as PRay, RayCast};
 use parry3d_f64::shape::TriMesh;
 
@@ -44,11 +51,13 @@ struct Tri {
     e2: Vec3,
 }
 
-/// A parry triangle mesh with a fragment BVH for ray casts.
+/// A parry triangle mesh with a fragment BVH for ray casts: parry builds the BVH over the
+/// fragments' boxes, and it is kept as [`WideBvh`], its two top levels of every subtree
+/// merged into one 4-box node.
 #[derive(Clone)]
 pub(crate) struct ParryMesh {
     mesh: TriMesh,
-    bvh: Bvh,
+    wide: WideBvh,
     fragment_triangle: Vec<u32>,
     tris: Vec<Tri>,
 }
@@ -135,36 +144,423 @@ fn fragments(tri: [Vec3; 3], min_size: f64, out: &mut Vec<(Vec3, Vec3)>) {
     }
 }
 
+/// The slab test (Kay and Kajiya, "Ray Tracing Complex Scenes", SIGGRAPH 1986; in the form
+/// of Williams et al., "An Efficient and Robust Ray-Box Intersection Algorithm", JGT 10(1),
+/// 2005) of the ray `o + t d`, `inv` the componentwise `1 / d`, against the four boxes of
+/// `n`: each box's entry distance (clamped to 0), and as bits the lanes whose box the ray
+/// meets (entry no later than exit) no farther than `best`. Written operation by operation
+/// over the lanes, the form the compiler's vectoriser turns into packed instructions.
+///
+/// For a direction with a zero component a product can be `0 * inf = NaN`; `f64::min` and
+/// `f64::max` then take the other operand, which treats the ray as running inside that slab.
+/// With `FINITE` (a finite `inv`: no zero direction component) no product is NaN (the boxes
+/// and origin are finite, and an overflow gives an infinity, never `0 * inf`), so plain
+/// comparisons give the same values, up to the sign of a zero, which no caller can see
+/// (distances are only compared). `slab_finite_is_slab` checks it.
+#[inline(always)]
+fn slab4<const FINITE: bool, I: Isa>(
+    isa: I,
+    n: &Node4,
+    o: &[f64; 3],
+    inv: &[f64; 3],
+    best: f64,
+) -> ([f64; 4], u32) {
+    let splat = |x: f64| Lanes::<4, I>::splat_in(isa, x);
+    // `if a < b { a } else { b }` (a `vcmppd` and a `vblendvpd` on AVX2) or `f64::min`.
+    let min = |a: Lanes<4, I>, b: Lanes<4, I>| {
+        if FINITE {
+            a.simd_lt(b).select(a, b)
+        } else {
+            Lanes::new_in(isa, std::array::from_fn(|l| a.0[l].min(b.0[l])))
+        }
+    };
+    let max = |a: Lanes<4, I>, b: Lanes<4, I>| {
+        if FINITE {
+            a.simd_gt(b).select(a, b)
+        } else {
+            Lanes::new_in(isa, std::array::from_fn(|l| a.0[l].max(b.0[l])))
+        }
+    };
+    let mut near = [splat(0.0); 3];
+    let mut far = [splat(0.0); 3];
+    for k in 0..3 {
+        let (o_k, inv_k) = (splat(o[k]), splat(inv[k]));
+        let t1 = (Lanes::new_in(isa, n.lo[k]) - o_k) * inv_k;
+        let t2 = (Lanes::new_in(isa, n.hi[k]) - o_k) * inv_k;
+        near[k] = min(t1, t2);
+        far[k] = max(t1, t2);
+    }
+    let t_in = max(max(max(near[0], near[1]), near[2]), splat(0.0));
+    let t_out = min(min(far[0], far[1]), far[2]);
+    let hits = t_in.simd_le(t_out) & t_in.simd_le(splat(best));
+    (t_in.to_array(), hits.to_bitmask() & n.used)
+}
+
+/// The distance `t` with `0 <= t <= best` at which the ray `o + t d` meets `tri`, either
+/// side: Moller and Trumbore, "Fast, Minimum Storage Ray/Triangle Intersection", JGT 2(1),
+/// 1997, with the barycentric tolerance [`BARY_EPS`].
+#[inline(always)]
+fn tri_hit(tri: &Tri, o: &Vec3, d: &Vec3, best: f64) -> Option<f64> {
+    let p = d.cross(&tri.e2);
+    let det = tri.e1.dot(&p);
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let inv_det = 1.0 / det;
+    let s = o - tri.a;
+    let u = s.dot(&p) * inv_det;
+    if !(-BARY_EPS..=1.0 + BARY_EPS).contains(&u) {
+        return None;
+    }
+    let q = s.cross(&tri.e1);
+    let v = d.dot(&q) * inv_det;
+    if v < -BARY_EPS || u + v > 1.0 + BARY_EPS {
+        return None;
+    }
+    let t = tri.e2.dot(&q) * inv_det;
+    (t >= 0.0 && t <= best).then_some(t)
+}
+
+/// Marks a [`Node4`] child that is a leaf (a fragment index) rather than a node index.
+const LEAF: u32 = 1 << 31;
+/// Entries of a traversal's stack before it spills to the heap. A node pushes at most three,
+/// so this covers trees 21 [`Node4`] levels deep (parry's binned builder gives about 12 for
+/// the 644,240 fragments of the benchmark's 65,024-triangle cone).
+const STACK: usize = 64;
+
+/// A node of [`WideBvh`]: up to four children, their boxes as structure of arrays
+/// (`lo[axis][lane]`) so that the four slab tests run side by side.
+#[derive(Clone, Copy, Debug)]
+struct Node4 {
+    lo: [[f64; 4]; 3],
+    hi: [[f64; 4]; 3],
+    /// Per lane: the index of a child node, or [`LEAF`] `|` a fragment index.
+    child: [u32; 4],
+    /// Bit `l` set where lane `l` holds a child.
+    used: u32,
+}
+
+impl Node4 {
+    const EMPTY: Node4 = Node4 {
+        lo: [[0.0; 4]; 3],
+        hi: [[0.0; 4]; 3],
+        child: [0; 4],
+        used: 0,
+    };
+
+    fn put(&mut self, b: &BinNode, child: u32) {
+        let l = self.used.count_ones() as usize;
+        for k in 0..3 {
+            self.lo[k][l] = b.lo[k];
+            self.hi[k][l] = b.hi[k];
+        }
+        self.child[l] = child;
+        self.used |= 1 << l;
+    }
+}
+
+/// A node of parry's binary tree as read through its public traversal: its box, and either
+/// the leaf (fragment) index or where its two children are in the list of sibling pairs.
+#[derive(Clone, Copy, Debug)]
+struct BinNode {
+    lo: [f64; 3],
+    hi: [f64; 3],
+    leaf: Option<u32>,
+    /// Index of the children's pair (internal nodes).
+    pair: usize,
+}
+
+impl BinNode {
+    fn contains(&self, other: &BinNode) -> bool {
+        (0..3).all(|k| self.lo[k] <= other.lo[k] && other.hi[k] <= self.hi[k])
+    }
+}
+
+/// parry's fragment BVH as a 4-wide tree: every node of it holds a binary node's children
+/// and, for those that are internal, their children instead (the "collapse" of a binary
+/// BVH into a wider one: Wald, Benthin and Boulos, "Getting Rid of Packets", IEEE Symposium
+/// on Interactive Ray Tracing 2008). The tree, its boxes and its leaves are parry's
+/// (`Bvh::from_leaves`, binned SAH); only the node layout is ours. Half the levels, four
+/// slab tests at a time on plain arrays the compiler vectorises, and a fixed stack, where
+/// parry's `find_best` tests two boxes through closures per level and keeps a `SmallVec`
+/// (docs/performance.md measures both).
+#[derive(Clone, Debug)]
+struct WideBvh {
+    nodes: Vec<Node4>,
+}
+
+impl WideBvh {
+    /// Reads parry's tree through `Bvh::traverse_indexed`, which reports every node with
+    /// its index (sibling pair, side) in a fixed depth-first order: a pair's left and right
+    /// node, then the pair of the left node's children if it has any, the right node's
+    /// after the left subtree. Replaying that order recovers which pair holds each node's
+    /// children. The result is checked (each of the `n_leaves` leaves exactly once, every
+    /// child box inside its parent's), so a parry whose order differed gives an error, never
+    /// a wrong tree.
+    fn from_parry(bvh: Bvh, n_leaves: usize) -> Result<Self, String> {
+        let unreadable = |why: &str| format!("parry's BVH could not be read: {why}");
+        if n_leaves == 0 || n_leaves >= LEAF as usize {
+            return Err(unreadable(&format!("{n_leaves} leaves")));
+        }
+        let mut seen = vec![false; n_leaves];
+        let mut see = |b: &BinNode| -> Result<(), String> {
+            match b.leaf {
+                Some(id) if (id as usize) < n_leaves && !seen[id as usize] => {
+                    seen[id as usize] = true;
+                    Ok(())
+                }
+                Some(id) => Err(unreadable(&format!("leaf {id} twice or out of range"))),
+                None => Ok(()),
+            }
+        };
+        let mut pairs: Vec<[BinNode; 2]> = Vec::with_capacity(n_leaves);
+        // A pair's left node until its right one comes; which node's children the next pair
+        // is; the right nodes whose children are still to come; the first problem.
+        let mut left: Option<(BvhNodeIndex, BinNode)> = None;
+        let mut next: Option<(usize, usize)> = None;
+        let mut pending: Vec<(usize, usize)> = Vec::new();
+        let mut problem: Option<String> = None;
+        let mut pair_up = |l: (BvhNodeIndex, BinNode), r: (BvhNodeIndex, BinNode)| {
+            let ((w0, right0), (w1, right1)) = (l.0.decompose(), r.0.decompose());
+            if w0 != w1 || right0 || !right1 {
+                return Err(unreadable("a pair is not a left and a right node"));
+            }
+            let k = pairs.len();
+            match next {
+                Some((p, side)) => pairs[p][side].pair = k,
+                None if k == 0 => {}
+                None => return Err(unreadable("a pair after the last")),
+            }
+            let (l, r) = (l.1, r.1);
+            see(&l)?;
+            see(&r)?;
+            pairs.push([l, r]);
+            next = match (l.leaf.is_none(), r.leaf.is_none()) {
+                (true, true) => {
+                    pending.push((k, 1));
+                    Some((k, 0))
+                }
+                (true, false) => Some((k, 0)),
+                (false, true) => Some((k, 1)),
+                (false, false) => pending.pop(),
+            };
+            Ok(())
+        };
+        bvh.traverse_indexed(None, |node, index| {
+            let (mins, maxs) = (node.mins(), node.maxs());
+            let b = BinNode {
+                lo: [mins.x, mins.y, mins.z],
+                hi: [maxs.x, maxs.y, maxs.z],
+                leaf: if node.is_leaf() {
+                    node.leaf_data()
+                } else {
+                    None
+                },
+                pair: usize::MAX,
+            };
+            match left.take() {
+                None => {
+                    left = Some((index, b));
+                    TraversalAction::Continue
+                }
+                Some(l) => match pair_up(l, (index, b)) {
+                    Ok(()) => TraversalAction::Continue,
+                    Err(e) => {
+                        problem = Some(e);
+                        TraversalAction::EarlyExit
+                    }
+                },
+            }
+        });
+        drop(bvh);
+        if let Some(e) = problem {
+            return Err(e);
+        }
+        if let Some((_, b)) = left {
+            // parry's "partial root": a single leaf, reported alone.
+            if n_leaves != 1 || !pairs.is_empty() {
+                return Err(unreadable("a node without its sibling"));
+            }
+            see(&b)?;
+            let mut root = Node4::EMPTY;
+            root.put(&b, LEAF);
+            return Ok(Self { nodes: vec![root] });
+        }
+        if next.is_some() || seen.iter().any(|s| !s) {
+            return Err(unreadable("nodes or leaves missing"));
+        }
+        for pair in &pairs {
+            for b in pair.iter().filter(|b| b.leaf.is_none()) {
+                if !pairs[b.pair].iter().all(|c| b.contains(c)) {
+                    return Err(unreadable("a child's box outside its parent's"));
+                }
+            }
+        }
+        // Collapse: each wide node takes a pair, with its internal nodes opened.
+        let mut nodes = vec![Node4::EMPTY];
+        let mut todo = vec![(0_usize, 0_usize)];
+        while let Some((p, slot)) = todo.pop() {
+            let mut n = Node4::EMPTY;
+            for b in &pairs[p] {
+                let opened = match b.leaf {
+                    Some(id) => {
+                        n.put(b, LEAF | id);
+                        continue;
+                    }
+                    None => &pairs[b.pair],
+                };
+                for g in opened {
+                    match g.leaf {
+                        Some(id) => n.put(g, LEAF | id),
+                        None => {
+                            let index = nodes.len();
+                            if index >= LEAF as usize {
+                                return Err(unreadable("too many nodes"));
+                            }
+                            nodes.push(Node4::EMPTY);
+                            todo.push((g.pair, index));
+                            n.put(g, index as u32);
+                        }
+                    }
+                }
+            }
+            nodes[slot] = n;
+        }
+        Ok(Self { nodes })
+    }
+
+    /// [`Self::cast`] with a finite `inv`, compiled for AVX2: the slab tests of a node's four
+    /// lanes are 256-bit instructions (`token`'s `Lanes` operations: the same IEEE
+    /// operations, so the same bits).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn cast_avx2(
+        &self,
+        token: crate::lanes::Avx2,
+        o: &Vec3,
+        inv: &Vec3,
+        t_max: f64,
+        leaf: impl Fn(u32, f64) -> Option<(f64, u32)>,
+    ) -> Option<(f64, u32)> {
+        self.cast::<true, _>(token, o, inv, t_max, leaf)
+    }
+
+    /// The nearest hit of the ray `o + t d` (`inv` = `1 / d`) with `t < t_max`: `leaf`
+    /// gives a fragment's hit `(t, key)` if `t <= best`; of equal `t`, the smaller key
+    /// wins. Depth first, nearer children first; `FINITE` as in [`slab4`].
+    #[inline(always)]
+    fn cast<const FINITE: bool, I: Isa>(
+        &self,
+        isa: I,
+        o: &Vec3,
+        inv: &Vec3,
+        t_max: f64,
+        leaf: impl Fn(u32, f64) -> Option<(f64, u32)>,
+    ) -> Option<(f64, u32)> {
+        let o = [o.x, o.y, o.z];
+        let inv = [inv.x, inv.y, inv.z];
+        let mut best = t_max;
+        let mut found: Option<(f64, u32)> = None;
+        let mut stack = [(0.0, 0_u32); STACK];
+        let mut spilled: Vec<(f64, u32)> = Vec::new();
+        let mut depth = 0;
+        let mut node = 0_u32;
+        loop {
+            let n = &self.nodes[node as usize];
+            let (t_in, mut hits) = slab4::<FINITE, I>(isa, n, &o, &inv, best);
+            // Leaves now; internal children nearest first.
+            let mut inner = [(0.0, 0_u32); 4];
+            let mut n_inner = 0;
+            while hits != 0 {
+                let l = hits.trailing_zeros() as usize;
+                hits &= hits - 1;
+                let c = n.child[l];
+                if c & LEAF != 0 {
+                    if let Some((t, key)) = leaf(c & !LEAF, best)
+                        && (t < best || found.is_some_and(|(_, k)| t == best && key < k))
+                    {
+                        best = t;
+                        found = Some((t, key));
+                    }
+                } else {
+                    // Insertion, farthest first.
+                    let mut j = n_inner;
+                    while j > 0 && inner[j - 1].0 < t_in[l] {
+                        inner[j] = inner[j - 1];
+                        j -= 1;
+                    }
+                    inner[j] = (t_in[l], c);
+                    n_inner += 1;
+                }
+            }
+            for &entry in &inner[..n_inner] {
+                if entry.0 <= best {
+                    if depth < STACK {
+                        stack[depth] = entry;
+                        depth += 1;
+                    } else {
+                        spilled.push(entry);
+                    }
+                }
+            }
+            // The next node: the nearest entry not beyond the best hit so far.
+            loop {
+                let (t, c) = match spilled.pop() {
+                    Some(entry) => entry,
+                    None if depth > 0 => {
+                        depth -= 1;
+                        stack[depth]
+                    }
+                    None => return found,
+                };
+                if t <= best {
+                    node = c;
+                    break;
+                }
+            }
+        }
+    }
+}
+
+/// The fragment boxes of every triangle of the mesh (padded by [`BOX_PAD`]), the triangle
+/// each fragment belongs to, and the triangles prepared for the ray test.
+fn fragment_leaves(vertices: &[Vec3], indices: &[[u32; 3]]) -> (Vec<Aabb>, Vec<u32>, Vec<Tri>) {
+    let scale = vertices.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    let min_size = MIN_FRAGMENT * scale.max(1e-300);
+    let pad = Vec3::repeat(BOX_PAD * scale.max(1e-300));
+    let mut boxes = Vec::new();
+    let mut leaves = Vec::new();
+    let mut fragment_triangle = Vec::new();
+    let mut tris = Vec::with_capacity(indices.len());
+    for (k, t) in indices.iter().enumerate() {
+        let [a, b, c] = t.map(|i| vertices[i as usize]);
+        tris.push(Tri {
+            a,
+            e1: b - a,
+            e2: c - a,
+        });
+        boxes.clear();
+        fragments([a, b, c], min_size, &mut boxes);
+        for (lo, hi) in &boxes {
+            leaves.push(Aabb::new(to_parry(&(lo - pad)), to_parry(&(hi + pad))));
+            fragment_triangle.push(k as u32);
+        }
+    }
+    (leaves, fragment_triangle, tris)
+}
+
 impl ParryMesh {
     pub(crate) fn new(vertices: &[Vec3], indices: &[[u32; 3]]) -> Result<Self, String> {
         let mesh = TriMesh::new(vertices.iter().map(to_parry).collect(), indices.to_vec())
             .map_err(|e| format!("{e:?}"))?;
-        let scale = vertices.iter().map(|v| v.norm()).fold(0.0, f64::max);
-        let min_size = MIN_FRAGMENT * scale.max(1e-300);
-        let pad = BOX_PAD * scale.max(1e-300);
-        let mut boxes = Vec::new();
-        let mut leaves = Vec::new();
-        let mut fragment_triangle = Vec::new();
-        let mut tris = Vec::with_capacity(indices.len());
-        for (k, t) in indices.iter().enumerate() {
-            let [a, b, c] = t.map(|i| vertices[i as usize]);
-            tris.push(Tri {
-                a,
-                e1: b - a,
-                e2: c - a,
-            });
-            boxes.clear();
-            fragments([a, b, c], min_size, &mut boxes);
-            for (lo, hi) in &boxes {
-                let pad = Vec3::repeat(pad);
-                leaves.push(Aabb::new(to_parry(&(lo - pad)), to_parry(&(hi + pad))));
-                fragment_triangle.push(k as u32);
-            }
-        }
+        let (leaves, fragment_triangle, tris) = fragment_leaves(vertices, indices);
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
+        let n_leaves = leaves.len();
+        drop(leaves);
+        let wide = WideBvh::from_parry(bvh, n_leaves)?;
         Ok(Self {
             mesh,
-            bvh,
+            wide,
             fragment_triangle,
             tris,
         })
@@ -175,56 +571,39 @@ impl ParryMesh {
         self.fragment_triangle.len()
     }
 
-    /// Nearest hit `(t, triangle index)` with `0 <= t <= t_max`, either side of the
-    /// triangles, through the fragment BVH.
+    /// Nearest hit `(t, triangle index)` with `0 <= t < t_max`, either side of the
+    /// triangles, through the fragment BVH. Of hits at exactly the same `t` (a ray through
+    /// an edge or a vertex that two triangles compute the same distance to), the triangle
+    /// with the smaller index, whatever the order the tree visits them in.
     #[inline]
     pub(crate) fn cast(&self, origin: &Vec3, dir: &Vec3, t_max: f64) -> Option<(f64, u32)> {
-        let o = *origin;
-        let d = *dir;
+        self.cast_on(origin, dir, t_max, true)
+    }
+
+    /// [`Self::cast`], with the AVX2 copy of the traversal if `avx2` and the CPU has it
+    /// (the same bits either way: `wide_bvh_finds_what_parrys_traversal_finds`).
+    #[inline(always)]
+    fn cast_on(&self, origin: &Vec3, dir: &Vec3, t_max: f64, avx2: bool) -> Option<(f64, u32)> {
+        let (o, d) = (*origin, *dir);
         let inv = Vec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
-        let box_cost = |node: &BvhNode, best: f64| -> f64 {
-            let (lo, hi) = (node.mins(), node.maxs());
-            let tx1 = (lo.x - o.x) * inv.x;
-            let tx2 = (hi.x - o.x) * inv.x;
-            let ty1 = (lo.y - o.y) * inv.y;
-            let ty2 = (hi.y - o.y) * inv.y;
-            let tz1 = (lo.z - o.z) * inv.z;
-            let tz2 = (hi.z - o.z) * inv.z;
-            let t_in = tx1.min(tx2).max(ty1.min(ty2)).max(tz1.min(tz2)).max(0.0);
-            let t_out = tx1.max(tx2).min(ty1.max(ty2)).min(tz1.max(tz2));
-            if t_in <= t_out && t_in <= best {
-                t_in
-            } else {
-                f64::MAX
-            }
+        let leaf = |fragment: u32, best: f64| {
+            let k = self.fragment_triangle[fragment as usize];
+            tri_hit(&self.tris[k as usize], &o, &d, best).map(|t| (t, k))
         };
-        let tris = &self.tris;
-        let frag = &self.fragment_triangle;
-        let leaf_cost = |leaf: u32, best: f64| -> Option<f64> {
-            let tri = &tris[frag[leaf as usize] as usize];
-            // Moller and Trumbore, "Fast, Minimum Storage Ray/Triangle Intersection",
-            // JGT 2(1), 1997; both sides.
-            let p = d.cross(&tri.e2);
-            let det = tri.e1.dot(&p);
-            if det == 0.0 || !det.is_finite() {
-                return None;
-            }
-            let inv_det = 1.0 / det;
-            let s = o - tri.a;
-            let u = s.dot(&p) * inv_det;
-            if !(-BARY_EPS..=1.0 + BARY_EPS).contains(&u) {
-                return None;
-            }
-            let q = s.cross(&tri.e1);
-            let v = d.dot(&q) * inv_det;
-            if v < -BARY_EPS || u + v > 1.0 + BARY_EPS {
-                return None;
-            }
-            let t = tri.e2.dot(&q) * inv_det;
-            (t >= 0.0 && t <= best).then_some(t)
-        };
-        let (leaf, t) = self.bvh.find_best(t_max, box_cost, leaf_cost)?;
-        Some((t, frag[leaf as usize]))
+        if !inv.iter().all(|c| c.is_finite()) {
+            return self.wide.cast::<false, _>(Portable, &o, &inv, t_max, leaf);
+        }
+        #[cfg(target_arch = "x86_64")]
+        if avx2 && let Some(token) = crate::lanes::Avx2::detect() {
+            // The workspace's fourth `unsafe` (after `ConeChain::run`, the `avx` module of
+            // `lanes.rs` and `Cmj::sample_batch`): calling a function compiled for CPU
+            // features the baseline target lacks.
+            #[allow(unsafe_code)]
+            // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.
+            return unsafe { self.wide.cast_avx2(token, &o, &inv, t_max, leaf) };
+        }
+        let _ = avx2;
+        self.wide.cast::<true, _>(Portable, &o, &inv, t_max, leaf)
     }
 
     /// As [`Self::cast`], through the `TriMesh`'s own BVH and triangle test (parry's
@@ -243,6 +622,285 @@ mod tests {
     use super::*;
     use crate::mirror::{Cone, MirrorShape};
     use rand::{RngExt, SeedableRng};
+
+    /// A node of one box.
+    fn one_box(lo: [f64; 3], hi: [f64; 3]) -> Node4 {
+        let mut n = Node4::EMPTY;
+        let b = BinNode {
+            lo,
+            hi,
+            leaf: None,
+            pair: 0,
+        };
+        n.put(&b, 0);
+        n
+    }
+
+    /// The comparison-based slab test gives the NaN-aware one's values for every ray with a
+    /// finite `1 / d`: random boxes and rays, with origins on the box faces, directions with
+    /// tiny components (so `inv` overflows the products to infinities), four boxes a node,
+    /// and `best` at the entry distance itself.
+    #[test]
+    fn slab_finite_is_slab() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+        let mut entered = 0;
+        let pick = |rng: &mut rand_pcg::Pcg64| -> f64 {
+            match rng.random_range(0..6) {
+                0 => 0.0,
+                1 => 1e-300 * (rng.random::<f64>() - 0.5),
+                2 => 1e-12 * (rng.random::<f64>() - 0.5),
+                3 => 1e300 * (rng.random::<f64>() - 0.5),
+                _ => 20.0 * rng.random::<f64>() - 10.0,
+            }
+        };
+        for i in 0..200_000 {
+            let mut node = Node4::EMPTY;
+            let mut boxes = Vec::new();
+            for _ in 0..4 {
+                let lo = Vec3::new(pick(&mut rng), pick(&mut rng), pick(&mut rng));
+                let ext = Vec3::new(
+                    rng.random::<f64>() * 5.0,
+                    rng.random::<f64>() * 5.0,
+                    rng.random::<f64>() * 5.0,
+                );
+                let hi = lo + ext;
+                let b = BinNode {
+                    lo: lo.into(),
+                    hi: hi.into(),
+                    leaf: None,
+                    pair: 0,
+                };
+                node.put(&b, 0);
+                boxes.push((lo, hi));
+            }
+            let (lo, hi) = boxes[rng.random_range(0..4)];
+            let mut o = Vec3::new(pick(&mut rng), pick(&mut rng), pick(&mut rng));
+            // Origins on a face or an edge of the box.
+            for k in 0..3 {
+                match rng.random_range(0..4) {
+                    0 => o[k] = lo[k],
+                    1 => o[k] = hi[k],
+                    _ => {}
+                }
+            }
+            let d = Vec3::new(pick(&mut rng), pick(&mut rng), pick(&mut rng));
+            let inv = Vec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+            if !inv.iter().all(|c| c.is_finite()) {
+                continue;
+            }
+            let (o, inv) = ([o.x, o.y, o.z], [inv.x, inv.y, inv.z]);
+            let all = slab4::<false, _>(Portable, &node, &o, &inv, f64::MAX);
+            for best in [f64::MAX, 1.0, all.0[0], all.0[3], 0.0] {
+                let a = slab4::<false, _>(Portable, &node, &o, &inv, best);
+                let b = slab4::<true, _>(Portable, &node, &o, &inv, best);
+                #[cfg(target_arch = "x86_64")]
+                if let Some(avx2) = crate::lanes::Avx2::detect() {
+                    let c = slab4::<true, _>(avx2, &node, &o, &inv, best);
+                    assert_eq!(b.1, c.1, "ray {i}");
+                    assert!(
+                        (0..4).all(|l| b.0[l].to_bits() == c.0[l].to_bits()),
+                        "ray {i}"
+                    );
+                }
+                let same = |x: f64, y: f64| x.to_bits() == y.to_bits() || (x == 0.0 && y == 0.0);
+                assert!(
+                    a.1 == b.1 && (0..4).all(|l| same(a.0[l], b.0[l])),
+                    "ray {i}: o {o:?}, d {d:?}, boxes {boxes:?}, best {best}: {a:?} vs {b:?}"
+                );
+            }
+            entered += all.1.count_ones();
+        }
+        // Both outcomes occur often.
+        assert!(entered > 20_000, "{entered}");
+    }
+
+    /// The nearest-hit query through parry's own traversal (`Bvh::find_best`) of the same
+    /// fragment tree, with the NaN-aware slab test: what `ParryMesh::cast` was before the
+    /// tree was read into `WideBvh`.
+    fn find_best_reference(
+        bvh: &Bvh,
+        fragment_triangle: &[u32],
+        tris: &[Tri],
+        o: &Vec3,
+        d: &Vec3,
+        t_max: f64,
+    ) -> Option<(f64, u32)> {
+        let (ov, inv) = ([o.x, o.y, o.z], [1.0 / d.x, 1.0 / d.y, 1.0 / d.z]);
+        let box_cost = |node: &parry3d_f64::partitioning::BvhNode, best: f64| {
+            let (lo, hi) = (node.mins(), node.maxs());
+            let (t_in, hit) =
+                slab4::<false, _>(Portable, &one_box(lo.into(), hi.into()), &ov, &inv, best);
+            if hit == 1 { t_in[0] } else { f64::MAX }
+        };
+        let leaf_cost = |leaf: u32, best: f64| {
+            tri_hit(&tris[fragment_triangle[leaf as usize] as usize], o, d, best)
+        };
+        let (leaf, t) = bvh.find_best(t_max, box_cost, leaf_cost)?;
+        Some((t, fragment_triangle[leaf as usize]))
+    }
+
+    /// `WideBvh` is parry's tree: every ray gets parry's traversal's distance bit for bit,
+    /// and its triangle, or, where two triangles give exactly that distance, the one with the
+    /// smaller index. Rays at the apex of the benchmark's 512-segment cone (where the
+    /// fragments crowd), through it and along the axis, axis-aligned rays (the NaN-aware
+    /// slab test), random rays, and `t_max` at the hit itself (no hit: `t < t_max`).
+    #[test]
+    fn wide_bvh_finds_what_parrys_traversal_finds() {
+        let soup =
+            MirrorShape::Cone(Cone::new(106.6_f64.to_radians(), 40.0, 0.0)).tessellate(512, 64);
+        let mesh = ParryMesh::new(&soup.vertices, &soup.indices).unwrap();
+        let (leaves, frag, tris) = fragment_leaves(&soup.vertices, &soup.indices);
+        let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let (mut hits, mut ties, mut aligned) = (0, 0, 0);
+        for i in 0..60_000 {
+            let (origin, dir) = match i % 4 {
+                // From the world toward the apex region (the benchmark's rays).
+                0 | 1 => {
+                    let target = Vec3::new(
+                        0.6 * rng.random::<f64>() - 0.3,
+                        0.6 * rng.random::<f64>() - 0.3,
+                        0.3 * rng.random::<f64>(),
+                    );
+                    let origin = Vec3::new(
+                        200.0 * rng.random::<f64>() - 100.0,
+                        200.0 * rng.random::<f64>() - 100.0,
+                        100.0 * rng.random::<f64>() - 60.0,
+                    );
+                    (origin, (target - origin).normalize())
+                }
+                // Axis-aligned rays, and rays through the apex itself.
+                2 => {
+                    let k = rng.random_range(0..3);
+                    let mut dir = Vec3::zeros();
+                    dir[k] = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                    let mut origin = Vec3::new(
+                        2.0 * rng.random::<f64>() - 1.0,
+                        2.0 * rng.random::<f64>() - 1.0,
+                        2.0 * rng.random::<f64>(),
+                    );
+                    origin[k] = -100.0 * dir[k];
+                    if rng.random_range(0..4) == 0 {
+                        origin = -100.0 * dir;
+                    }
+                    aligned += 1;
+                    (origin, dir)
+                }
+                _ => {
+                    let origin = Vec3::new(
+                        200.0 * rng.random::<f64>() - 100.0,
+                        200.0 * rng.random::<f64>() - 100.0,
+                        100.0 * rng.random::<f64>() - 60.0,
+                    );
+                    let target = Vec3::new(
+                        80.0 * rng.random::<f64>() - 40.0,
+                        80.0 * rng.random::<f64>() - 40.0,
+                        40.0 * rng.random::<f64>(),
+                    );
+                    (origin, (target - origin).normalize())
+                }
+            };
+            let a = mesh.cast(&origin, &dir, f64::INFINITY);
+            let portable = mesh.cast_on(&origin, &dir, f64::INFINITY, false);
+            assert_eq!(
+                a.map(|(t, k)| (t.to_bits(), k)),
+                portable.map(|(t, k)| (t.to_bits(), k)),
+                "ray {i}: the two copies differ"
+            );
+            let b = find_best_reference(&bvh, &frag, &tris, &origin, &dir, f64::INFINITY);
+            match (a, b) {
+                (Some((ta, ka)), Some((tb, kb))) => {
+                    hits += 1;
+                    assert_eq!(ta.to_bits(), tb.to_bits(), "ray {i}: {ta} vs {tb}");
+                    if ka != kb {
+                        // A tie: both triangles are hit at exactly this distance.
+                        ties += 1;
+                        let tk = |k: u32| tri_hit(&tris[k as usize], &origin, &dir, f64::MAX);
+                        assert_eq!(tk(ka), Some(ta), "ray {i}");
+                        assert_eq!(tk(kb), Some(ta), "ray {i}");
+                        assert!(ka < kb, "ray {i}: {ka} vs {kb}");
+                    }
+                    // The bound excludes a hit at exactly t_max, as parry's does.
+                    let bound = mesh.cast(&origin, &dir, ta);
+                    let bound_ref = find_best_reference(&bvh, &frag, &tris, &origin, &dir, ta);
+                    assert_eq!(
+                        bound.map(|h| h.0.to_bits()),
+                        bound_ref.map(|h| h.0.to_bits())
+                    );
+                }
+                (None, None) => {}
+                _ => panic!("ray {i}: {a:?} vs {b:?}"),
+            }
+        }
+        assert!(
+            hits > 30_000 && aligned > 10_000,
+            "{hits} hits, {aligned} aligned"
+        );
+        eprintln!("{hits} hits, {ties} ties");
+    }
+
+    /// The smallest trees: one fragment (parry's "partial root", a root with one leaf), two,
+    /// and a few, each cast like parry's own `TriMesh` query.
+    #[test]
+    fn tiny_meshes_cast_like_parry() {
+        let v = |x: f64, y: f64, z: f64| Vec3::new(x, y, z);
+        let square = vec![
+            v(0.0, 0.0, 0.0),
+            v(1.0, 0.0, 0.0),
+            v(1.0, 1.0, 0.0),
+            v(0.0, 1.0, 0.0),
+        ];
+        let cases: [(Vec<Vec3>, Vec<[u32; 3]>); 3] = [
+            (square.clone(), vec![[0, 1, 2]]),
+            (square.clone(), vec![[0, 1, 2], [0, 2, 3]]),
+            (
+                vec![
+                    v(0.0, 0.0, 0.0),
+                    v(1.0, 0.0, 0.0),
+                    v(0.0, 1.0, 0.0),
+                    v(0.0, 0.0, 1.0),
+                ],
+                vec![[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]],
+            ),
+        ];
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(8);
+        for (case, (vertices, indices)) in cases.iter().enumerate() {
+            let mesh = ParryMesh::new(vertices, indices).unwrap();
+            let mut hits = 0;
+            for i in 0..2_000 {
+                let origin = v(
+                    3.0 * rng.random::<f64>() - 1.0,
+                    3.0 * rng.random::<f64>() - 1.0,
+                    2.0 + rng.random::<f64>(),
+                );
+                let target = v(
+                    1.4 * rng.random::<f64>() - 0.2,
+                    1.4 * rng.random::<f64>() - 0.2,
+                    0.5 * rng.random::<f64>(),
+                );
+                let dir = (target - origin).normalize();
+                let a = mesh.cast(&origin, &dir, f64::INFINITY);
+                let b = mesh.cast_stock(&origin, &dir, f64::INFINITY);
+                match (a, b) {
+                    (Some((ta, _)), Some((tb, _))) => {
+                        hits += 1;
+                        assert!((ta - tb).abs() <= 1e-12 * tb, "case {case}, ray {i}");
+                    }
+                    (None, None) => {}
+                    _ => panic!("case {case}, ray {i}: {a:?} vs {b:?}"),
+                }
+            }
+            assert!(hits > 200, "case {case}: {hits} hits");
+        }
+        assert_eq!(
+            ParryMesh::new(&square, &[[0, 1, 2]])
+                .unwrap()
+                .wide
+                .nodes
+                .len(),
+            1
+        );
+    }
 
     #[test]
     fn fragment_bvh_finds_what_parry_finds() {
