@@ -623,6 +623,11 @@ mod tests {
     use crate::mirror::{Cone, MirrorShape};
     use rand::{RngExt, SeedableRng};
 
+    /// A uniform point of the box `lo`..`hi`.
+    fn uniform_in(rng: &mut rand_pcg::Pcg64, lo: [f64; 3], hi: [f64; 3]) -> Vec3 {
+        Vec3::from_fn(|k, _| lo[k] + (hi[k] - lo[k]) * rng.random::<f64>())
+    }
+
     /// A node of one box.
     fn one_box(lo: [f64; 3], hi: [f64; 3]) -> Node4 {
         let mut n = Node4::EMPTY;
@@ -658,11 +663,7 @@ mod tests {
             let mut boxes = Vec::new();
             for _ in 0..4 {
                 let lo = Vec3::new(pick(&mut rng), pick(&mut rng), pick(&mut rng));
-                let ext = Vec3::new(
-                    rng.random::<f64>() * 5.0,
-                    rng.random::<f64>() * 5.0,
-                    rng.random::<f64>() * 5.0,
-                );
+                let ext = uniform_in(&mut rng, [0.0, 0.0, 0.0], [5.0, 5.0, 5.0]);
                 let hi = lo + ext;
                 let b = BinNode {
                     lo: lo.into(),
@@ -757,16 +758,9 @@ mod tests {
             let (origin, dir) = match i % 4 {
                 // From the world toward the apex region (the benchmark's rays).
                 0 | 1 => {
-                    let target = Vec3::new(
-                        0.6 * rng.random::<f64>() - 0.3,
-                        0.6 * rng.random::<f64>() - 0.3,
-                        0.3 * rng.random::<f64>(),
-                    );
-                    let origin = Vec3::new(
-                        200.0 * rng.random::<f64>() - 100.0,
-                        200.0 * rng.random::<f64>() - 100.0,
-                        100.0 * rng.random::<f64>() - 60.0,
-                    );
+                    let target = uniform_in(&mut rng, [-0.3, -0.3, 0.0], [0.3, 0.3, 0.3]);
+                    let origin =
+                        uniform_in(&mut rng, [-100.0, -100.0, -60.0], [100.0, 100.0, 40.0]);
                     (origin, (target - origin).normalize())
                 }
                 // Axis-aligned rays, and rays through the apex itself.
@@ -774,11 +768,7 @@ mod tests {
                     let k = rng.random_range(0..3);
                     let mut dir = Vec3::zeros();
                     dir[k] = if rng.random::<bool>() { 1.0 } else { -1.0 };
-                    let mut origin = Vec3::new(
-                        2.0 * rng.random::<f64>() - 1.0,
-                        2.0 * rng.random::<f64>() - 1.0,
-                        2.0 * rng.random::<f64>(),
-                    );
+                    let mut origin = uniform_in(&mut rng, [-1.0, -1.0, 0.0], [1.0, 1.0, 2.0]);
                     origin[k] = -100.0 * dir[k];
                     if rng.random_range(0..4) == 0 {
                         origin = -100.0 * dir;
@@ -787,16 +777,9 @@ mod tests {
                     (origin, dir)
                 }
                 _ => {
-                    let origin = Vec3::new(
-                        200.0 * rng.random::<f64>() - 100.0,
-                        200.0 * rng.random::<f64>() - 100.0,
-                        100.0 * rng.random::<f64>() - 60.0,
-                    );
-                    let target = Vec3::new(
-                        80.0 * rng.random::<f64>() - 40.0,
-                        80.0 * rng.random::<f64>() - 40.0,
-                        40.0 * rng.random::<f64>(),
-                    );
+                    let origin =
+                        uniform_in(&mut rng, [-100.0, -100.0, -60.0], [100.0, 100.0, 40.0]);
+                    let target = uniform_in(&mut rng, [-40.0, -40.0, 0.0], [40.0, 40.0, 40.0]);
                     (origin, (target - origin).normalize())
                 }
             };
@@ -839,6 +822,28 @@ mod tests {
         eprintln!("{hits} hits, {ties} ties");
     }
 
+    /// Whether the ray from `origin` toward `target` hits `mesh`, after checking that the
+    /// fragment BVH and parry's own `TriMesh` query agree on it, the distance within `rel`.
+    fn casts_like_stock(
+        mesh: &ParryMesh,
+        origin: Vec3,
+        target: Vec3,
+        rel: f64,
+        what: &str,
+    ) -> bool {
+        let dir = (target - origin).normalize();
+        let a = mesh.cast(&origin, &dir, f64::INFINITY);
+        let b = mesh.cast_stock(&origin, &dir, f64::INFINITY);
+        match (a, b) {
+            (Some((ta, _)), Some((tb, _))) => {
+                assert!((ta - tb).abs() <= rel * (1.0 + tb), "{what}: {ta} vs {tb}");
+                true
+            }
+            (None, None) => false,
+            _ => panic!("{what}: {a:?} vs {b:?}"),
+        }
+    }
+
     /// The smallest trees: one fragment (parry's "partial root", a root with one leaf), two,
     /// and a few, each cast like parry's own `TriMesh` query.
     #[test]
@@ -868,27 +873,10 @@ mod tests {
             let mesh = ParryMesh::new(vertices, indices).unwrap();
             let mut hits = 0;
             for i in 0..2_000 {
-                let origin = v(
-                    3.0 * rng.random::<f64>() - 1.0,
-                    3.0 * rng.random::<f64>() - 1.0,
-                    2.0 + rng.random::<f64>(),
-                );
-                let target = v(
-                    1.4 * rng.random::<f64>() - 0.2,
-                    1.4 * rng.random::<f64>() - 0.2,
-                    0.5 * rng.random::<f64>(),
-                );
-                let dir = (target - origin).normalize();
-                let a = mesh.cast(&origin, &dir, f64::INFINITY);
-                let b = mesh.cast_stock(&origin, &dir, f64::INFINITY);
-                match (a, b) {
-                    (Some((ta, _)), Some((tb, _))) => {
-                        hits += 1;
-                        assert!((ta - tb).abs() <= 1e-12 * tb, "case {case}, ray {i}");
-                    }
-                    (None, None) => {}
-                    _ => panic!("case {case}, ray {i}: {a:?} vs {b:?}"),
-                }
+                let origin = uniform_in(&mut rng, [-1.0, -1.0, 2.0], [2.0, 2.0, 3.0]);
+                let target = uniform_in(&mut rng, [-0.2, -0.2, 0.0], [1.2, 1.2, 0.5]);
+                let what = format!("case {case}, ray {i}");
+                hits += u32::from(casts_like_stock(&mesh, origin, target, 1e-12, &what));
             }
             assert!(hits > 200, "case {case}: {hits} hits");
         }
@@ -913,37 +901,18 @@ mod tests {
         for i in 0..20_000 {
             // Rays toward the tip region and the whole mirror, from all around.
             let target = if i % 2 == 0 {
-                Vec3::new(
-                    rng.random::<f64>() - 0.5,
-                    rng.random::<f64>() - 0.5,
-                    rng.random::<f64>(),
-                )
+                uniform_in(&mut rng, [-0.5, -0.5, 0.0], [0.5, 0.5, 1.0])
             } else {
-                Vec3::new(
-                    80.0 * rng.random::<f64>() - 40.0,
-                    80.0 * rng.random::<f64>() - 40.0,
-                    40.0 * rng.random::<f64>(),
-                )
+                uniform_in(&mut rng, [-40.0, -40.0, 0.0], [40.0, 40.0, 40.0])
             };
-            let origin = Vec3::new(
-                200.0 * rng.random::<f64>() - 100.0,
-                200.0 * rng.random::<f64>() - 100.0,
-                100.0 * rng.random::<f64>() - 60.0,
-            );
-            let dir = (target - origin).normalize();
-            let a = mesh.cast(&origin, &dir, f64::INFINITY);
-            let b = mesh.cast_stock(&origin, &dir, f64::INFINITY);
-            match (a, b) {
-                (Some((ta, _)), Some((tb, _))) => {
-                    hits += 1;
-                    assert!(
-                        (ta - tb).abs() <= 1e-9 * (1.0 + tb),
-                        "ray {i}: {ta} vs {tb}"
-                    );
-                }
-                (None, None) => {}
-                _ => panic!("ray {i}: {a:?} vs {b:?}"),
-            }
+            let origin = uniform_in(&mut rng, [-100.0, -100.0, -60.0], [100.0, 100.0, 40.0]);
+            hits += u32::from(casts_like_stock(
+                &mesh,
+                origin,
+                target,
+                1e-9,
+                &format!("ray {i}"),
+            ));
         }
         assert!(hits > 5000, "{hits}");
     }
