@@ -42,6 +42,11 @@ pub enum Op {
     Eq,
     /// True where the lanes differ or either is NaN (IEEE `!=`).
     Ne,
+    /// `if a < b { a } else { b }`: `b` where either is NaN or both are zeros (x86's
+    /// `minpd`, not IEEE `minimum`).
+    Min,
+    /// `if a > b { a } else { b }` (x86's `maxpd`).
+    Max,
 }
 
 const TRUE: f64 = f64::from_bits(u64::MAX);
@@ -72,6 +77,20 @@ pub trait Isa: Copy + std::fmt::Debug {
                 Op::Ge => mask(x >= y),
                 Op::Eq => mask(x == y),
                 Op::Ne => mask(x != y),
+                Op::Min => {
+                    if x < y {
+                        x
+                    } else {
+                        y
+                    }
+                }
+                Op::Max => {
+                    if x > y {
+                        x
+                    } else {
+                        y
+                    }
+                }
             };
         }
         r
@@ -179,6 +198,10 @@ mod avx {
                     Op::Ge => _mm256_cmp_pd::<_CMP_GE_OQ>(x, y),
                     Op::Eq => _mm256_cmp_pd::<_CMP_EQ_OQ>(x, y),
                     Op::Ne => _mm256_cmp_pd::<_CMP_NEQ_UQ>(x, y),
+                    // `x < y ? x : y` and `x > y ? x : y`, the second operand for a NaN or
+                    // two zeros (Intel SDM, MINPD and MAXPD).
+                    Op::Min => _mm256_min_pd(x, y),
+                    Op::Max => _mm256_max_pd(x, y),
                 }
             })
         }
@@ -295,6 +318,19 @@ impl<const N: usize, I: Isa> Lanes<N, I> {
     #[inline(always)]
     pub fn simd_ne(self, o: Self) -> Self {
         self.op(Op::Ne, o)
+    }
+
+    /// `if self < o { self } else { o }`, lane by lane ([`Op::Min`]): `o` where either is
+    /// NaN, unlike `f64::min`.
+    #[inline(always)]
+    pub fn simd_min(self, o: Self) -> Self {
+        self.op(Op::Min, o)
+    }
+
+    /// `if self > o { self } else { o }`, lane by lane ([`Op::Max`]).
+    #[inline(always)]
+    pub fn simd_max(self, o: Self) -> Self {
+        self.op(Op::Max, o)
     }
 
     /// `self` as a mask: `if_true` where it is true, `if_false` elsewhere. Decided by the
@@ -561,6 +597,8 @@ mod tests {
             Op::Ge,
             Op::Eq,
             Op::Ne,
+            Op::Min,
+            Op::Max,
         ];
         // IEEE leaves a NaN result's sign and payload open, but SSE2 and AVX produce the
         // same ones (the first NaN operand's, quieted, or the default NaN), so the bits of

@@ -58,7 +58,8 @@ struct Tri {
 pub(crate) struct ParryMesh {
     mesh: TriMesh,
     wide: WideBvh,
-    fragment_triangle: Vec<u32>,
+    /// Number of BVH leaves (triangle fragments).
+    fragments: usize,
     tris: Vec<Tri>,
 }
 
@@ -66,7 +67,7 @@ impl std::fmt::Debug for ParryMesh {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ParryMesh")
             .field("triangles", &self.mesh.indices().len())
-            .field("fragments", &self.fragment_triangle.len())
+            .field("fragments", &self.fragments)
             .finish()
     }
 }
@@ -166,17 +167,17 @@ fn slab4<const FINITE: bool, I: Isa>(
     best: f64,
 ) -> ([f64; 4], u32) {
     let splat = |x: f64| Lanes::<4, I>::splat_in(isa, x);
-    // `if a < b { a } else { b }` (a `vcmppd` and a `vblendvpd` on AVX2) or `f64::min`.
+    // `if a < b { a } else { b }` (`vminpd` on AVX2) or `f64::min`.
     let min = |a: Lanes<4, I>, b: Lanes<4, I>| {
         if FINITE {
-            a.simd_lt(b).select(a, b)
+            a.simd_min(b)
         } else {
             Lanes::new_in(isa, std::array::from_fn(|l| a.0[l].min(b.0[l])))
         }
     };
     let max = |a: Lanes<4, I>, b: Lanes<4, I>| {
         if FINITE {
-            a.simd_gt(b).select(a, b)
+            a.simd_max(b)
         } else {
             Lanes::new_in(isa, std::array::from_fn(|l| a.0[l].max(b.0[l])))
         }
@@ -185,8 +186,8 @@ fn slab4<const FINITE: bool, I: Isa>(
     let mut far = [splat(0.0); 3];
     for k in 0..3 {
         let (o_k, inv_k) = (splat(o[k]), splat(inv[k]));
-        let t1 = (Lanes::new_in(isa, n.lo[k]) - o_k) * inv_k;
-        let t2 = (Lanes::new_in(isa, n.hi[k]) - o_k) * inv_k;
+        let t1 = (Lanes::new_in(isa, n.lo[k].map(f64::from)) - o_k) * inv_k;
+        let t2 = (Lanes::new_in(isa, n.hi[k].map(f64::from)) - o_k) * inv_k;
         near[k] = min(t1, t2);
         far[k] = max(t1, t2);
     }
@@ -221,7 +222,8 @@ fn tri_hit(tri: &Tri, o: &Vec3, d: &Vec3, best: f64) -> Option<f64> {
     (t >= 0.0 && t <= best).then_some(t)
 }
 
-/// Marks a [`Node4`] child that is a leaf (a fragment index) rather than a node index.
+/// Marks a [`Node4`] child that is a leaf (the index of its fragment's triangle) rather than
+/// a node index.
 const LEAF: u32 = 1 << 31;
 /// Entries of a traversal's stack before it spills to the heap. A node pushes at most three,
 /// so this covers trees 21 [`Node4`] levels deep (parry's binned builder gives about 12 for
@@ -229,15 +231,34 @@ const LEAF: u32 = 1 << 31;
 const STACK: usize = 64;
 
 /// A node of [`WideBvh`]: up to four children, their boxes as structure of arrays
-/// (`lo[axis][lane]`) so that the four slab tests run side by side.
+/// (`lo[axis][lane]`) so that the four slab tests run side by side. The boxes are stored in
+/// `f32`, rounded outward ([`f32_below`], [`f32_above`]), so each contains parry's `f64`
+/// box: a node is two cache lines (128 bytes, aligned), where `f64` boxes took 216 bytes
+/// across four lines. The slab test widens them to `f64` exactly; a box that is larger by
+/// an `f32` rounding only lets a ray visit more, never fewer, leaves, and the triangle test
+/// decides the hit (docs/performance.md, "Changes measured").
 #[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
 struct Node4 {
-    lo: [[f64; 4]; 3],
-    hi: [[f64; 4]; 3],
-    /// Per lane: the index of a child node, or [`LEAF`] `|` a fragment index.
+    lo: [[f32; 4]; 3],
+    hi: [[f32; 4]; 3],
+    /// Per lane: the index of a child node, or [`LEAF`] `|` the index of the triangle
+    /// whose fragment the leaf is.
     child: [u32; 4],
     /// Bit `l` set where lane `l` holds a child.
     used: u32,
+}
+
+/// The largest `f32` not above `x` (`x` finite or infinite): `x as f32` rounds to nearest.
+fn f32_below(x: f64) -> f32 {
+    let y = x as f32;
+    if f64::from(y) > x { y.next_down() } else { y }
+}
+
+/// The smallest `f32` not below `x`.
+fn f32_above(x: f64) -> f32 {
+    let y = x as f32;
+    if f64::from(y) < x { y.next_up() } else { y }
 }
 
 impl Node4 {
@@ -251,8 +272,8 @@ impl Node4 {
     fn put(&mut self, b: &BinNode, child: u32) {
         let l = self.used.count_ones() as usize;
         for k in 0..3 {
-            self.lo[k][l] = b.lo[k];
-            self.hi[k][l] = b.hi[k];
+            self.lo[k][l] = f32_below(b.lo[k]);
+            self.hi[k][l] = f32_above(b.hi[k]);
         }
         self.child[l] = child;
         self.used |= 1 << l;
@@ -296,12 +317,18 @@ impl WideBvh {
     /// after the left subtree. Replaying that order recovers which pair holds each node's
     /// children. The result is checked (each of the `n_leaves` leaves exactly once, every
     /// child box inside its parent's), so a parry whose order differed gives an error, never
-    /// a wrong tree.
-    fn from_parry(bvh: Bvh, n_leaves: usize) -> Result<Self, String> {
+    /// a wrong tree. Leaf `i` of parry's tree is a fragment of triangle
+    /// `fragment_triangle[i]`, which the wide tree's leaf holds.
+    fn from_parry(bvh: Bvh, fragment_triangle: &[u32]) -> Result<Self, String> {
         let unreadable = |why: &str| format!("parry's BVH could not be read: {why}");
-        if n_leaves == 0 || n_leaves >= LEAF as usize {
+        let n_leaves = fragment_triangle.len();
+        if n_leaves == 0
+            || n_leaves >= LEAF as usize
+            || fragment_triangle.iter().any(|&k| k >= LEAF)
+        {
             return Err(unreadable(&format!("{n_leaves} leaves")));
         }
+        let leaf = |id: u32| LEAF | fragment_triangle[id as usize];
         let mut seen = vec![false; n_leaves];
         let mut see = |b: &BinNode| -> Result<(), String> {
             match b.leaf {
@@ -383,7 +410,7 @@ impl WideBvh {
             }
             see(&b)?;
             let mut root = Node4::EMPTY;
-            root.put(&b, LEAF);
+            root.put(&b, leaf(0));
             return Ok(Self { nodes: vec![root] });
         }
         if next.is_some() || seen.iter().any(|s| !s) {
@@ -404,14 +431,14 @@ impl WideBvh {
             for b in &pairs[p] {
                 let opened = match b.leaf {
                     Some(id) => {
-                        n.put(b, LEAF | id);
+                        n.put(b, leaf(id));
                         continue;
                     }
                     None => &pairs[b.pair],
                 };
                 for g in opened {
                     match g.leaf {
-                        Some(id) => n.put(g, LEAF | id),
+                        Some(id) => n.put(g, leaf(id)),
                         None => {
                             let index = nodes.len();
                             if index >= LEAF as usize {
@@ -437,27 +464,25 @@ impl WideBvh {
     fn cast_avx2(
         &self,
         token: crate::lanes::Avx2,
-        o: &Vec3,
-        inv: &Vec3,
+        tris: &[Tri],
+        ray: (&Vec3, &Vec3, &Vec3),
         t_max: f64,
-        leaf: impl Fn(u32, f64) -> Option<(f64, u32)>,
     ) -> Option<(f64, u32)> {
-        self.cast::<true, _>(token, o, inv, t_max, leaf)
+        self.cast::<true, _>(token, tris, ray, t_max)
     }
 
-    /// The nearest hit of the ray `o + t d` (`inv` = `1 / d`) with `t < t_max`: `leaf`
-    /// gives a fragment's hit `(t, key)` if `t <= best`; of equal `t`, the smaller key
-    /// wins. Depth first, nearer children first; `FINITE` as in [`slab4`].
+    /// The nearest hit `(t, triangle)` of the ray `(o, d, inv)`, `o + t d` with `inv` =
+    /// `1 / d`, with `t < t_max`, the leaves' triangles in `tris`; of equal `t`, the smaller
+    /// triangle index wins. Depth first, nearer children first; `FINITE` as in [`slab4`].
     #[inline(always)]
     fn cast<const FINITE: bool, I: Isa>(
         &self,
         isa: I,
-        o: &Vec3,
-        inv: &Vec3,
+        tris: &[Tri],
+        (o_vec, d, inv): (&Vec3, &Vec3, &Vec3),
         t_max: f64,
-        leaf: impl Fn(u32, f64) -> Option<(f64, u32)>,
     ) -> Option<(f64, u32)> {
-        let o = [o.x, o.y, o.z];
+        let o = [o_vec.x, o_vec.y, o_vec.z];
         let inv = [inv.x, inv.y, inv.z];
         let mut best = t_max;
         let mut found: Option<(f64, u32)> = None;
@@ -468,39 +493,33 @@ impl WideBvh {
         loop {
             let n = &self.nodes[node as usize];
             let (t_in, mut hits) = slab4::<FINITE, I>(isa, n, &o, &inv, best);
-            // Leaves now; internal children nearest first.
-            let mut inner = [(0.0, 0_u32); 4];
-            let mut n_inner = 0;
+            // Leaves now; internal children onto the stack, sorted among themselves so that
+            // the nearest is on top (entries beyond a best hit found meanwhile are dropped
+            // when popped).
+            let base = depth;
             while hits != 0 {
                 let l = hits.trailing_zeros() as usize;
                 hits &= hits - 1;
                 let c = n.child[l];
                 if c & LEAF != 0 {
-                    if let Some((t, key)) = leaf(c & !LEAF, best)
+                    let key = c & !LEAF;
+                    if let Some(t) = tri_hit(&tris[key as usize], o_vec, d, best)
                         && (t < best || found.is_some_and(|(_, k)| t == best && key < k))
                     {
                         best = t;
                         found = Some((t, key));
                     }
-                } else {
-                    // Insertion, farthest first.
-                    let mut j = n_inner;
-                    while j > 0 && inner[j - 1].0 < t_in[l] {
-                        inner[j] = inner[j - 1];
+                } else if depth < STACK {
+                    // Insertion among this node's entries, farthest deepest.
+                    let mut j = depth;
+                    while j > base && stack[j - 1].0 < t_in[l] {
+                        stack[j] = stack[j - 1];
                         j -= 1;
                     }
-                    inner[j] = (t_in[l], c);
-                    n_inner += 1;
-                }
-            }
-            for &entry in &inner[..n_inner] {
-                if entry.0 <= best {
-                    if depth < STACK {
-                        stack[depth] = entry;
-                        depth += 1;
-                    } else {
-                        spilled.push(entry);
-                    }
+                    stack[j] = (t_in[l], c);
+                    depth += 1;
+                } else {
+                    spilled.push((t_in[l], c));
                 }
             }
             // The next node: the nearest entry not beyond the best hit so far.
@@ -555,20 +574,19 @@ impl ParryMesh {
             .map_err(|e| format!("{e:?}"))?;
         let (leaves, fragment_triangle, tris) = fragment_leaves(vertices, indices);
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
-        let n_leaves = leaves.len();
         drop(leaves);
-        let wide = WideBvh::from_parry(bvh, n_leaves)?;
+        let wide = WideBvh::from_parry(bvh, &fragment_triangle)?;
         Ok(Self {
             mesh,
             wide,
-            fragment_triangle,
+            fragments: fragment_triangle.len(),
             tris,
         })
     }
 
     /// Number of BVH leaves (triangle fragments).
     pub(crate) fn fragment_count(&self) -> usize {
-        self.fragment_triangle.len()
+        self.fragments
     }
 
     /// Nearest hit `(t, triangle index)` with `0 <= t < t_max`, either side of the
@@ -584,14 +602,11 @@ impl ParryMesh {
     /// (the same bits either way: `wide_bvh_finds_what_parrys_traversal_finds`).
     #[inline(always)]
     fn cast_on(&self, origin: &Vec3, dir: &Vec3, t_max: f64, avx2: bool) -> Option<(f64, u32)> {
-        let (o, d) = (*origin, *dir);
+        let d = dir;
         let inv = Vec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
-        let leaf = |fragment: u32, best: f64| {
-            let k = self.fragment_triangle[fragment as usize];
-            tri_hit(&self.tris[k as usize], &o, &d, best).map(|t| (t, k))
-        };
+        let (tris, ray) = (&self.tris[..], (origin, dir, &inv));
         if !inv.iter().all(|c| c.is_finite()) {
-            return self.wide.cast::<false, _>(Portable, &o, &inv, t_max, leaf);
+            return self.wide.cast::<false, _>(Portable, tris, ray, t_max);
         }
         #[cfg(target_arch = "x86_64")]
         if avx2 && let Some(token) = crate::lanes::Avx2::detect() {
@@ -600,10 +615,10 @@ impl ParryMesh {
             // features the baseline target lacks.
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.
-            return unsafe { self.wide.cast_avx2(token, &o, &inv, t_max, leaf) };
+            return unsafe { self.wide.cast_avx2(token, tris, ray, t_max) };
         }
         let _ = avx2;
-        self.wide.cast::<true, _>(Portable, &o, &inv, t_max, leaf)
+        self.wide.cast::<true, _>(Portable, tris, ray, t_max)
     }
 
     /// As [`Self::cast`], through the `TriMesh`'s own BVH and triangle test (parry's
@@ -628,17 +643,76 @@ mod tests {
         Vec3::from_fn(|k, _| lo[k] + (hi[k] - lo[k]) * rng.random::<f64>())
     }
 
-    /// A node of one box.
-    fn one_box(lo: [f64; 3], hi: [f64; 3]) -> Node4 {
-        let mut n = Node4::EMPTY;
-        let b = BinNode {
-            lo,
-            hi,
-            leaf: None,
-            pair: 0,
-        };
-        n.put(&b, 0);
-        n
+    /// The NaN-aware slab test (as [`slab4`] without `FINITE`) on one of parry's `f64`
+    /// boxes, not rounded to `f32`: the entry distance, or `f64::MAX` for a miss.
+    fn slab_f64(lo: [f64; 3], hi: [f64; 3], o: &[f64; 3], inv: &[f64; 3], best: f64) -> f64 {
+        let (mut t_in, mut t_out) = (0.0_f64, f64::INFINITY);
+        for k in 0..3 {
+            let (t1, t2) = ((lo[k] - o[k]) * inv[k], (hi[k] - o[k]) * inv[k]);
+            t_in = t_in.max(t1.min(t2));
+            t_out = t_out.min(t1.max(t2));
+        }
+        if t_in <= t_out && t_in <= best {
+            t_in
+        } else {
+            f64::MAX
+        }
+    }
+
+    /// The `f32` box bounds round outward and no further: `f32_below(x) <= x` with no `f32`
+    /// between them, and the same above, for magnitudes from subnormal to beyond `f32`'s
+    /// range (where the bound is an infinity, or `f32::MAX`).
+    #[test]
+    fn f32_bounds_round_outward_by_one_step_at_most() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(12);
+        let mut rounded = 0;
+        for i in 0..200_000 {
+            let x = (rng.random::<f64>() - 0.5) * 10f64.powi(rng.random_range(-50..50));
+            let x = if i % 7 == 0 { f64::from(x as f32) } else { x };
+            let (lo, hi) = (f32_below(x), f32_above(x));
+            assert!(f64::from(lo) <= x && x <= f64::from(hi), "{x}: {lo} {hi}");
+            if lo == hi {
+                // Only an `x` that is an `f32` (an infinity included) is its own bound.
+                assert_eq!(f64::from(lo), x, "{x}");
+            } else {
+                assert!(
+                    f64::from(lo.next_up()) > x,
+                    "{x}: {lo} not the largest below"
+                );
+                assert!(
+                    f64::from(hi.next_down()) < x,
+                    "{x}: {hi} not the smallest above"
+                );
+                rounded += 1;
+            }
+        }
+        assert!(rounded > 150_000, "{rounded}");
+        // A node's lanes contain the boxes put in them.
+        for _ in 0..10_000 {
+            let mut node = Node4::EMPTY;
+            let mut boxes = Vec::new();
+            for _ in 0..4 {
+                let lo = uniform_in(&mut rng, [-50.0, -50.0, 0.0], [50.0, 50.0, 40.0]);
+                let hi = lo + uniform_in(&mut rng, [0.0, 0.0, 0.0], [1e-3, 1e-3, 1e-3]);
+                let b = BinNode {
+                    lo: lo.into(),
+                    hi: hi.into(),
+                    leaf: None,
+                    pair: 0,
+                };
+                node.put(&b, 0);
+                boxes.push(b);
+            }
+            for (l, b) in boxes.iter().enumerate() {
+                for k in 0..3 {
+                    assert!(f64::from(node.lo[k][l]) <= b.lo[k], "{b:?}");
+                    assert!(f64::from(node.hi[k][l]) >= b.hi[k], "{b:?}");
+                }
+            }
+        }
+        assert_eq!(f32_above(1e300), f32::INFINITY);
+        assert_eq!(f32_below(1e300), f32::MAX);
+        assert_eq!(f32_below(-1e300), f32::NEG_INFINITY);
     }
 
     /// The comparison-based slab test gives the NaN-aware one's values for every ray with a
@@ -716,8 +790,8 @@ mod tests {
     }
 
     /// The nearest-hit query through parry's own traversal (`Bvh::find_best`) of the same
-    /// fragment tree, with the NaN-aware slab test: what `ParryMesh::cast` was before the
-    /// tree was read into `WideBvh`.
+    /// fragment tree, its `f64` boxes, with the NaN-aware slab test: what `ParryMesh::cast`
+    /// was before the tree was read into `WideBvh`.
     fn find_best_reference(
         bvh: &Bvh,
         fragment_triangle: &[u32],
@@ -729,9 +803,7 @@ mod tests {
         let (ov, inv) = ([o.x, o.y, o.z], [1.0 / d.x, 1.0 / d.y, 1.0 / d.z]);
         let box_cost = |node: &parry3d_f64::partitioning::BvhNode, best: f64| {
             let (lo, hi) = (node.mins(), node.maxs());
-            let (t_in, hit) =
-                slab4::<false, _>(Portable, &one_box(lo.into(), hi.into()), &ov, &inv, best);
-            if hit == 1 { t_in[0] } else { f64::MAX }
+            slab_f64(lo.into(), hi.into(), &ov, &inv, best)
         };
         let leaf_cost = |leaf: u32, best: f64| {
             tri_hit(&tris[fragment_triangle[leaf as usize] as usize], o, d, best)
@@ -819,7 +891,11 @@ mod tests {
             hits > 30_000 && aligned > 10_000,
             "{hits} hits, {aligned} aligned"
         );
-        eprintln!("{hits} hits, {ties} ties");
+        eprintln!(
+            "{hits} hits, {ties} ties; {} wide nodes of {} bytes",
+            mesh.wide.nodes.len(),
+            std::mem::size_of::<Node4>()
+        );
     }
 
     /// Whether the ray from `origin` toward `target` hits `mesh`, after checking that the
