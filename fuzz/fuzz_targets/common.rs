@@ -159,19 +159,59 @@ pub fn mesh(data: &[u8]) {
 /// world.
 const OVERRIDES_BASE: &str = include_str!("../../scenes/lin-bajcsy-2001-fig3-stripes.json");
 
+/// Tessellated meshes above this many triangles are not loaded by the `overrides` target.
+/// `mirror.representation=mesh` alone asks for the default 512 x 64 segments (65,536
+/// triangles, about 640,000 BVH fragments), and building that took nearly all of the target's
+/// time (about 50 executions per second in round 18, against 4,000 for `scene`); a smaller
+/// mesh runs the same tessellation, validation and BVH code.
+const OVERRIDES_MAX_TRIANGLES: u64 = 4_096;
+/// The scene crate's own limit (`build.rs`, `MAX_TESSELLATION_TRIANGLES`): above it the load
+/// is an error without a mesh built, so those inputs are still loaded.
+const SCENE_MAX_TRIANGLES: u64 = 4_000_000;
+
+/// Whether the scene `value` (overrides applied) asks for a tessellated mesh of more than
+/// [`OVERRIDES_MAX_TRIANGLES`] and at most [`SCENE_MAX_TRIANGLES`], the segments absent
+/// taking the scene format's defaults (512 x 64). Read from the JSON itself, so that an
+/// error elsewhere in the scene (which the load reports together with building the mesh)
+/// does not hide it.
+fn asks_for_a_large_mesh(value: &serde_json::Value) -> bool {
+    let mirror = |path: &str| value.pointer(&format!("/mirror{path}"));
+    let segments = |name: &str, default: u64| match mirror(&format!("/mesh/{name}")) {
+        None => Some(default),
+        Some(v) => v.as_u64(),
+    };
+    let representation = mirror("/representation").and_then(|v| v.as_str());
+    match (
+        segments("azimuth_segments", 512),
+        segments("meridional_segments", 64),
+    ) {
+        (Some(az), Some(mer)) if representation == Some("mesh") => {
+            let triangles = 2_u128 * u128::from(az) * u128::from(mer);
+            (u128::from(OVERRIDES_MAX_TRIANGLES) + 1..=u128::from(SCENE_MAX_TRIANGLES))
+                .contains(&triangles)
+        }
+        _ => false,
+    }
+}
+
 /// Target (c): `--set` parsing. Arbitrary override strings (one per line) applied to
 /// [`OVERRIDES_BASE`]. Every input must give either a scene that reloads and traces, or an
-/// error naming a problem; nothing panics.
+/// error naming a problem; nothing panics. Inputs that ask for a tessellated mesh of more
+/// than [`OVERRIDES_MAX_TRIANGLES`] (and at most the scene crate's limit) stop after the
+/// override parser ([`asks_for_a_large_mesh`]).
 pub fn overrides(data: &[u8]) {
     let text = String::from_utf8_lossy(data);
     let overrides: Vec<String> = text.lines().map(str::to_string).collect();
     // The bare override parser on the JSON value, then the whole load.
-    if let Ok(mut value) = serde_json::from_str::<serde_json::Value>(OVERRIDES_BASE)
-        && let Err(errors) = katoptra_scene::apply_overrides(&mut value, &overrides)
-    {
-        assert!(!errors.is_empty());
-        for e in &errors {
-            assert!(!e.message.is_empty(), "{e:?}");
+    if let Ok(mut value) = serde_json::from_str::<serde_json::Value>(OVERRIDES_BASE) {
+        if let Err(errors) = katoptra_scene::apply_overrides(&mut value, &overrides) {
+            assert!(!errors.is_empty());
+            for e in &errors {
+                assert!(!e.message.is_empty(), "{e:?}");
+            }
+        }
+        if asks_for_a_large_mesh(&value) {
+            return;
         }
     }
     check_outcome(katoptra_scene::load_scene_str(
