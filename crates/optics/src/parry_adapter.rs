@@ -643,6 +643,21 @@ mod tests {
         Vec3::from_fn(|k, _| lo[k] + (hi[k] - lo[k]) * rng.random::<f64>())
     }
 
+    /// A node holding the boxes `(lo, hi)`, one a lane, through [`Node4::put`].
+    fn node_of(boxes: &[(Vec3, Vec3)]) -> Node4 {
+        let mut node = Node4::EMPTY;
+        for (lo, hi) in boxes {
+            let b = BinNode {
+                lo: (*lo).into(),
+                hi: (*hi).into(),
+                leaf: None,
+                pair: 0,
+            };
+            node.put(&b, 0);
+        }
+        node
+    }
+
     /// The NaN-aware slab test (as [`slab4`] without `FINITE`) on one of parry's `f64`
     /// boxes, not rounded to `f32`: the entry distance, or `f64::MAX` for a miss.
     fn slab_f64(lo: [f64; 3], hi: [f64; 3], o: &[f64; 3], inv: &[f64; 3], best: f64) -> f64 {
@@ -689,24 +704,17 @@ mod tests {
         assert!(rounded > 150_000, "{rounded}");
         // A node's lanes contain the boxes put in them.
         for _ in 0..10_000 {
-            let mut node = Node4::EMPTY;
-            let mut boxes = Vec::new();
-            for _ in 0..4 {
-                let lo = uniform_in(&mut rng, [-50.0, -50.0, 0.0], [50.0, 50.0, 40.0]);
-                let hi = lo + uniform_in(&mut rng, [0.0, 0.0, 0.0], [1e-3, 1e-3, 1e-3]);
-                let b = BinNode {
-                    lo: lo.into(),
-                    hi: hi.into(),
-                    leaf: None,
-                    pair: 0,
-                };
-                node.put(&b, 0);
-                boxes.push(b);
-            }
-            for (l, b) in boxes.iter().enumerate() {
+            let boxes: Vec<(Vec3, Vec3)> = (0..4)
+                .map(|_| {
+                    let lo = uniform_in(&mut rng, [-50.0, -50.0, 0.0], [50.0, 50.0, 40.0]);
+                    (lo, lo + uniform_in(&mut rng, [0.0; 3], [1e-3; 3]))
+                })
+                .collect();
+            let node = node_of(&boxes);
+            for (l, (lo, hi)) in boxes.iter().enumerate() {
                 for k in 0..3 {
-                    assert!(f64::from(node.lo[k][l]) <= b.lo[k], "{b:?}");
-                    assert!(f64::from(node.hi[k][l]) >= b.hi[k], "{b:?}");
+                    assert!(f64::from(node.lo[k][l]) <= lo[k], "{lo:?} {hi:?}");
+                    assert!(f64::from(node.hi[k][l]) >= hi[k], "{lo:?} {hi:?}");
                 }
             }
         }
@@ -733,21 +741,13 @@ mod tests {
             }
         };
         for i in 0..200_000 {
-            let mut node = Node4::EMPTY;
-            let mut boxes = Vec::new();
-            for _ in 0..4 {
-                let lo = Vec3::new(pick(&mut rng), pick(&mut rng), pick(&mut rng));
-                let ext = uniform_in(&mut rng, [0.0, 0.0, 0.0], [5.0, 5.0, 5.0]);
-                let hi = lo + ext;
-                let b = BinNode {
-                    lo: lo.into(),
-                    hi: hi.into(),
-                    leaf: None,
-                    pair: 0,
-                };
-                node.put(&b, 0);
-                boxes.push((lo, hi));
-            }
+            let boxes: Vec<(Vec3, Vec3)> = (0..4)
+                .map(|_| {
+                    let lo = Vec3::new(pick(&mut rng), pick(&mut rng), pick(&mut rng));
+                    (lo, lo + uniform_in(&mut rng, [0.0; 3], [5.0; 3]))
+                })
+                .collect();
+            let node = node_of(&boxes);
             let (lo, hi) = boxes[rng.random_range(0..4)];
             let mut o = Vec3::new(pick(&mut rng), pick(&mut rng), pick(&mut rng));
             // Origins on a face or an edge of the box.
@@ -894,7 +894,7 @@ mod tests {
         eprintln!(
             "{hits} hits, {ties} ties; {} wide nodes of {} bytes",
             mesh.wide.nodes.len(),
-            std::mem::size_of::<Node4>()
+            size_of::<Node4>()
         );
     }
 
