@@ -171,7 +171,7 @@ const SCENE_MAX_TRIANGLES: u64 = 4_000_000;
 
 /// Whether the scene `value` (overrides applied) asks for a tessellated mesh of more than
 /// [`OVERRIDES_MAX_TRIANGLES`] and at most [`SCENE_MAX_TRIANGLES`], the segments absent
-/// taking the scene format's defaults (512 x 64). Read from the JSON itself, so that an
+/// taking the scene format's defaults (`MeshSpec::default()`). Read from the JSON itself, so that an
 /// error elsewhere in the scene (which the load reports together with building the mesh)
 /// does not hide it.
 fn asks_for_a_large_mesh(value: &serde_json::Value) -> bool {
@@ -181,9 +181,10 @@ fn asks_for_a_large_mesh(value: &serde_json::Value) -> bool {
         Some(v) => v.as_u64(),
     };
     let representation = mirror("/representation").and_then(|v| v.as_str());
+    let defaults = katoptra_scene::spec::MeshSpec::default();
     match (
-        segments("azimuth_segments", 512),
-        segments("meridional_segments", 64),
+        segments("azimuth_segments", defaults.azimuth_segments.into()),
+        segments("meridional_segments", defaults.meridional_segments.into()),
     ) {
         (Some(az), Some(mer)) if representation == Some("mesh") => {
             let triangles = 2_u128 * u128::from(az) * u128::from(mer);
