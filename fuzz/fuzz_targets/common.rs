@@ -165,9 +165,9 @@ const OVERRIDES_BASE: &str = include_str!("../../scenes/lin-bajcsy-2001-fig3-str
 /// time (about 50 executions per second in round 18, against 4,000 for `scene`); a smaller
 /// mesh runs the same tessellation, validation and BVH code.
 const OVERRIDES_MAX_TRIANGLES: u64 = 4_096;
-/// The scene crate's own limit (`build.rs`, `MAX_TESSELLATION_TRIANGLES`): above it the load
-/// is an error without a mesh built, so those inputs are still loaded.
-const SCENE_MAX_TRIANGLES: u64 = 4_000_000;
+/// The scene crate's own limit: above it the load is an error without a mesh built, so those
+/// inputs are still loaded.
+const SCENE_MAX_TRIANGLES: u64 = katoptra_scene::spec::MAX_TESSELLATION_TRIANGLES;
 
 /// Whether the scene `value` (overrides applied) asks for a tessellated mesh of more than
 /// [`OVERRIDES_MAX_TRIANGLES`] and at most [`SCENE_MAX_TRIANGLES`], the segments absent

@@ -115,6 +115,13 @@ pub trait Isa: Copy + std::fmt::Debug {
         r
     }
 
+    /// A hint that `x` will be read soon (a prefetch into every cache level); it changes
+    /// no value. Nothing on the portable loops.
+    #[inline(always)]
+    fn prefetch<T>(self, x: &T) {
+        let _ = x;
+    }
+
     /// Bit `l` set where lane `l`'s sign bit is.
     #[inline(always)]
     fn sign_bits<const N: usize>(self, a: [f64; N]) -> u32 {
@@ -156,7 +163,8 @@ mod avx {
 
     // SAFETY (every `unsafe` block of this module): only `Avx2`'s methods reach it, and an
     // `Avx2` exists only where `Avx2::detect` found AVX2 (which implies AVX), so the CPU
-    // has every instruction used here; `load` and `store` (which take the token too) touch exactly the 4 f64 of an
+    // has every instruction used here (`prefetcht0` is SSE, every x86-64 CPU's, and only
+    // reads a cache line, of a reference, so of valid memory); `load` and `store` (which take the token too) touch exactly the 4 f64 of an
     // `[f64; N]` with `N == 4` (asserted; `N` is a constant, so the assertion folds away),
     // unaligned accesses being allowed; the other intrinsics take and return values only.
 
@@ -223,6 +231,12 @@ mod avx {
             store(self, unsafe {
                 _mm256_blendv_pd(load(self, &f), load(self, &t), load(self, &m))
             })
+        }
+
+        /// `prefetcht0`.
+        #[inline(always)]
+        fn prefetch<T>(self, x: &T) {
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(x).cast::<i8>()) }
         }
 
         #[inline(always)]

@@ -230,6 +230,27 @@ const LEAF: u32 = 1 << 31;
 /// the 644,240 fragments of the benchmark's 65,024-triangle cone).
 const STACK: usize = 64;
 
+/// The bits of a non-negative `f64` that a stack entry keeps: the sign, the exponent and
+/// the top 20 bits of the mantissa. Clearing the rest rounds toward zero, so an entry's
+/// distance is never above the child's entry distance (it may be visited when the exact
+/// one would not, never skipped when it would be visited), and for non-negative values the
+/// kept bits order as the values do (a `-0.0`, which `f64::max` may give on the path for
+/// directions with a zero component, only sorts last).
+const KEY_T: u64 = 0xFFFF_FFFF_0000_0000;
+
+/// A stack entry: `t`'s kept bits ([`KEY_T`]) above the child's node index, so that one
+/// integer comparison orders entries by distance.
+#[inline(always)]
+fn stack_key(t: f64, node: u32) -> u64 {
+    (t.to_bits() & KEY_T) | u64::from(node)
+}
+
+/// The (rounded-down) distance of a stack entry.
+#[inline(always)]
+fn key_t(key: u64) -> f64 {
+    f64::from_bits(key & KEY_T)
+}
+
 /// A node of [`WideBvh`]: up to four children, their boxes as structure of arrays
 /// (`lo[axis][lane]`) so that the four slab tests run side by side. The boxes are stored in
 /// `f32`, rounded outward ([`f32_below`], [`f32_above`]), so each contains parry's `f64`
@@ -486,8 +507,8 @@ impl WideBvh {
         let inv = [inv.x, inv.y, inv.z];
         let mut best = t_max;
         let mut found: Option<(f64, u32)> = None;
-        let mut stack = [(0.0, 0_u32); STACK];
-        let mut spilled: Vec<(f64, u32)> = Vec::new();
+        let mut stack = [0_u64; STACK];
+        let mut spilled: Vec<u64> = Vec::new();
         let mut depth = 0;
         let mut node = 0_u32;
         loop {
@@ -510,30 +531,34 @@ impl WideBvh {
                         found = Some((t, key));
                     }
                 } else if depth < STACK {
+                    // Its node is read when the entry is popped: ask for it now (a hint,
+                    // no value changes; `c` indexes `nodes`, as the tree's checks ensure).
+                    isa.prefetch(&self.nodes[c as usize]);
                     // Insertion among this node's entries, farthest deepest.
+                    let key = stack_key(t_in[l], c);
                     let mut j = depth;
-                    while j > base && stack[j - 1].0 < t_in[l] {
+                    while j > base && stack[j - 1] < key {
                         stack[j] = stack[j - 1];
                         j -= 1;
                     }
-                    stack[j] = (t_in[l], c);
+                    stack[j] = key;
                     depth += 1;
                 } else {
-                    spilled.push((t_in[l], c));
+                    spilled.push(stack_key(t_in[l], c));
                 }
             }
             // The next node: the nearest entry not beyond the best hit so far.
             loop {
-                let (t, c) = match spilled.pop() {
-                    Some(entry) => entry,
+                let key = match spilled.pop() {
+                    Some(key) => key,
                     None if depth > 0 => {
                         depth -= 1;
                         stack[depth]
                     }
                     None => return found,
                 };
-                if t <= best {
-                    node = c;
+                if key_t(key) <= best {
+                    node = key as u32;
                     break;
                 }
             }
@@ -721,6 +746,39 @@ mod tests {
         assert_eq!(f32_above(1e300), f32::INFINITY);
         assert_eq!(f32_below(1e300), f32::MAX);
         assert_eq!(f32_below(-1e300), f32::NEG_INFINITY);
+    }
+
+    /// A stack entry keeps its node and a distance rounded down by less than 2^-20 of it,
+    /// and entries order as their distances do (of equal kept distances, by node): for
+    /// distances from 0 to beyond any mesh, an infinity included.
+    #[test]
+    fn stack_keys_round_distances_down_and_keep_their_order() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(13);
+        let draw = |rng: &mut rand_pcg::Pcg64| match rng.random_range(0..8) {
+            0 => 0.0,
+            1 => f64::INFINITY,
+            _ => rng.random::<f64>() * 10f64.powi(rng.random_range(-30..30)),
+        };
+        let mut rounded = 0;
+        for _ in 0..200_000 {
+            let (t, s) = (draw(&mut rng), draw(&mut rng));
+            let (n, m) = (rng.random_range(0..LEAF), rng.random_range(0..LEAF));
+            let (a, b) = (stack_key(t, n), stack_key(s, m));
+            assert_eq!(a as u32, n);
+            let kept = key_t(a);
+            assert!(
+                kept == t || (kept < t && t - kept <= t * 2f64.powi(-20)),
+                "{t}: {kept}"
+            );
+            rounded += u32::from(kept < t);
+            if t < s {
+                assert!(a <= b, "{t} {s}");
+            }
+            if key_t(a) == key_t(b) {
+                assert_eq!(a < b, n < m);
+            }
+        }
+        assert!(rounded > 100_000, "{rounded}");
     }
 
     /// The comparison-based slab test gives the NaN-aware one's values for every ray with a

@@ -18,9 +18,6 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// Most triangles a tessellated mirror may have.
-const MAX_TESSELLATION_TRIANGLES: u64 = 4_000_000;
-
 /// A number for a message: integers as integers, others to 6 decimals without trailing
 /// zeros (`6`, `2.5`, `0.272727`).
 pub(crate) fn num(x: f64) -> String {

@@ -370,6 +370,10 @@ fn default_meridional_segments() -> u32 {
     64
 }
 
+/// Most triangles a tessellated mirror may have (`2 x azimuth_segments x
+/// meridional_segments`); a scene asking for more is an error naming both fields.
+pub const MAX_TESSELLATION_TRIANGLES: u64 = 4_000_000;
+
 /// Mesh settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
