@@ -8,9 +8,10 @@ use katoptra_optics::math::direction_from_az_el;
 use katoptra_scene::LoadedScene;
 use katoptra_trace::bench::{self as wl, ChainSummary};
 use katoptra_trace::render::{PixelWindow, RenderSettings, resampled_sensor};
-use katoptra_trace::{PathClass, trace_footprint, trace_spot};
+use katoptra_trace::{FootprintTrace, PathClass, trace_footprint_into, trace_spot};
 use serde_json::{Value, json};
 use std::path::Path;
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// The Figure 3 scene, compiled in so that the workload does not depend on the working
@@ -474,27 +475,43 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             }
         }
         if wanted("footprint") {
-            for (n, t, trace) in time_pools(args.reps, &pools, || {
-                trace_footprint(&scene.rig, pixel, FOOTPRINT_RAYS, SEED)
-            }) {
+            // One sample buffer for every run, as a caller tracing many pixels keeps it: it
+            // is allocated and its pages faulted in by an untimed first trace, on all
+            // threads (docs/performance.md, footprint).
+            let buffer = Mutex::new(FootprintTrace::empty());
+            let traced = |out: &mut FootprintTrace| {
+                trace_footprint_into(&scene.rig, pixel, FOOTPRINT_RAYS, SEED, out);
+                (out.rays_traced, out.counts.clone())
+            };
+            let locked = || {
+                buffer
+                    .lock()
+                    .unwrap_or_else(|poisoned| poisoned.into_inner())
+            };
+            if let Some((_, all)) = pools.last() {
+                all.install(|| traced(&mut locked()));
+            }
+            for (n, t, (rays_traced, counts)) in
+                time_pools(args.reps, &pools, || traced(&mut locked()))
+            {
                 emit(
                     result(
                         "footprint",
                         "rays",
-                        trace.rays_traced,
+                        rays_traced,
                         n,
                         &t,
                         json!({
                             "scene": scene_desc,
                             "pixel": [pixel.x, pixel.y],
-                            "rays": trace.rays_traced,
+                            "rays": rays_traced,
                             "seed": SEED,
-                            "description": "trace_footprint: backward rays uniform over the pupil, through the mirror into the world",
+                            "description": "trace_footprint_into: backward rays uniform over the pupil, through the mirror into the world, into one sample buffer reused by every run (allocated by an untimed first trace)",
                         }),
                         json!({
-                            "direct": trace.counts.rays_of(PathClass::Direct),
-                            "ghost": trace.counts.rays_of(PathClass::Ghost),
-                            "blocked": trace.counts.rays_of(PathClass::Blocked),
+                            "direct": counts.rays_of(PathClass::Direct),
+                            "ghost": counts.rays_of(PathClass::Ghost),
+                            "blocked": counts.rays_of(PathClass::Blocked),
                         }),
                     ),
                     args.json,

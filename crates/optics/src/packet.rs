@@ -478,9 +478,8 @@ impl ConeChain {
         let t_lens1 = self.t_lens(isa, oz, dz);
         let h = self.cone_hit(isa, o, d, t_lens1);
         let [rx, ry, rz] = reflect(d, &h);
-        // Second segment, after a front reflection: the lens plane (the cone cannot be met
+        // Second segment, after a front reflection: to the lens plane (the cone cannot be met
         // again).
-        let t_lens2 = self.t_lens(isa, h.pz, rz);
         let front = h.front;
         let cox = front.select(h.px, ox);
         let coy = front.select(h.py, oy);
@@ -488,7 +487,6 @@ impl ConeChain {
         let cdx = front.select(rx, dx);
         let cdy = front.select(ry, dy);
         let cdz = front.select(rz, dz);
-        let t_cam = front.select(t_lens2, t_lens1);
         // `Camera::accept`.
         let o_z = coz - splat(self.lens_z);
         let cam_missed = cdz.simd_ge(zero) | o_z.simd_le(zero);
@@ -537,10 +535,13 @@ impl ConeChain {
         cam = (!passes_front_stop | blocked_behind).select(code(ChainStatus::Stop), cam);
         cam = rim.select(rim_code, cam);
         cam = cam_missed.select(code(ChainStatus::CameraMissed), cam);
-        // The path's verdict before the camera.
-        let mut status = t_cam
-            .simd_eq(inf)
-            .select(code(ChainStatus::PathMissed), cam);
+        // The path's verdict before the camera: missed where the segment's `t_lens` is
+        // infinite. That is `(lens_z - coz) / cdz` where `cdz < 0` and `coz > lens_z`, the
+        // same bits as `t` above (`lens_z - coz == -o_z`, an exact negation, and the
+        // quotient's rounding is symmetric), so the division is not done twice.
+        let heads_for_lens = cdz.simd_lt(zero) & coz.simd_gt(splat(self.lens_z));
+        let mut status =
+            (!heads_for_lens | t.simd_eq(inf)).select(code(ChainStatus::PathMissed), cam);
         status = h.absorber.select(code(ChainStatus::MirrorAbsorber), status);
         status = h.back.select(code(ChainStatus::MirrorBack), status);
         status = h.undecided.select(code(ChainStatus::Fallback), status);

@@ -81,16 +81,50 @@ pub fn trace_pupil_sample(
     }
 }
 
+impl FootprintTrace {
+    /// A trace of no rays, to be filled by [`trace_footprint_into`].
+    pub fn empty() -> FootprintTrace {
+        FootprintTrace {
+            pixel: Vec2::zeros(),
+            image_azimuth: 0.0,
+            rays_traced: 0,
+            counts: FateCounts::default(),
+            samples: Vec::new(),
+        }
+    }
+}
+
 /// Traces `rays` backward rays from a (fractional) pixel position, uniform over the pupil.
 pub fn trace_footprint(rig: &Rig, pixel: Vec2, rays: u64, seed: u64) -> FootprintTrace {
+    let mut trace = FootprintTrace::empty();
+    trace_footprint_into(rig, pixel, rays, seed, &mut trace);
+    trace
+}
+
+/// [`trace_footprint`] into an existing trace, reusing its sample buffer: the same result,
+/// bit for bit, whatever `out` held before. A caller tracing many pixels (or a benchmark
+/// repeating one) keeps one buffer, whose pages are then faulted in once: a fresh 4-million-
+/// ray trace is 300 MB, and the kernel's page faults took a fifth of its CPU time and did
+/// not scale with the threads (docs/performance.md, footprint).
+pub fn trace_footprint_into(
+    rig: &Rig,
+    pixel: Vec2,
+    rays: u64,
+    seed: u64,
+    out: &mut FootprintTrace,
+) {
     let image_azimuth = rig.camera.sensor.image_azimuth(pixel);
     let image_offset_mm = rig.camera.sensor.image_offset_mm(pixel);
     // The chunks write their samples in place, into a vector filled in parallel: gathering
     // per-chunk vectors afterwards copied every sample (and faulted the result's pages in)
-    // on one thread, which limited the thread scaling (docs/performance.md). Every
-    // placeholder is overwritten below.
-    let mut samples = Vec::new();
-    rayon::iter::repeat_n(FootprintSample::NO_RAY, rays as usize).collect_into_vec(&mut samples);
+    // on one thread, which limited the thread scaling (docs/performance.md). Every slot is
+    // overwritten below, so a buffer of the right length is used as it is; otherwise it is
+    // refilled with placeholders in parallel (in its own allocation when that is large
+    // enough).
+    let samples = &mut out.samples;
+    if samples.len() != rays as usize {
+        rayon::iter::repeat_n(FootprintSample::NO_RAY, rays as usize).collect_into_vec(samples);
+    }
     let chunk_counts: Vec<FateCounts> = samples
         .par_chunks_mut(CHUNK_RAYS as usize)
         .enumerate()
@@ -109,11 +143,8 @@ pub fn trace_footprint(rig: &Rig, pixel: Vec2, rays: u64, seed: u64) -> Footprin
     for c in &chunk_counts {
         counts.merge(c);
     }
-    FootprintTrace {
-        pixel,
-        image_azimuth,
-        rays_traced: rays,
-        counts,
-        samples,
-    }
+    out.pixel = pixel;
+    out.image_azimuth = image_azimuth;
+    out.rays_traced = rays;
+    out.counts = counts;
 }

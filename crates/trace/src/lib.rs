@@ -18,7 +18,7 @@ pub mod path;
 pub mod render;
 pub mod rng;
 
-pub use backward::{FootprintSample, FootprintTrace, trace_footprint};
+pub use backward::{FootprintSample, FootprintTrace, trace_footprint, trace_footprint_into};
 pub use fate::{BlockReason, Fate, FateCounts, PathClass};
 pub use forward::{ImportanceRegion, SpotHit, SpotTrace, trace_spot};
 

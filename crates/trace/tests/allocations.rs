@@ -100,6 +100,25 @@ fn tracing_does_not_allocate_per_ray() {
     let (b1, _) = count(|| pool.install(|| trace_footprint(&analytic, pixel, 16_384, 1)));
     let (b2, _) = count(|| pool.install(|| trace_footprint(&analytic, pixel, 16_384 * 16, 1)));
     per_ray_bound(b1, b2, 16_384 * 15);
+    // Into a buffer of the right length, a footprint trace allocates only per chunk (the
+    // chunk counts, rayon's bookkeeping), never the samples: 64 chunks, far fewer than one
+    // allocation per 1,000 rays.
+    let mut fp = katoptra_trace::FootprintTrace::empty();
+    let rays = 16_384 * 32;
+    pool.install(|| katoptra_trace::trace_footprint_into(&analytic, pixel, rays, 1, &mut fp));
+    let samples_at = fp.samples.as_ptr();
+    let (b3, ()) = count(|| {
+        pool.install(|| katoptra_trace::trace_footprint_into(&analytic, pixel, rays, 2, &mut fp))
+    });
+    assert!(
+        b3 * 1000 < rays,
+        "{b3} allocations into a used buffer of {rays} rays"
+    );
+    assert_eq!(
+        fp.samples.as_ptr(),
+        samples_at,
+        "the sample buffer was reallocated"
+    );
     let peer = wl::peer_rig();
     let small = wl::forward_bundle(16_384, 1);
     let large = wl::forward_bundle(16_384 * 16, 1);
