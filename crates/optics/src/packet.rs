@@ -228,6 +228,22 @@ type V<I> = Pair<I>;
 /// Rays per SIMD packet.
 pub const LANES: usize = 8;
 
+/// Byte `l` of `MASK_BYTES[m]` (little-endian) is bit `l` of `m`: a packet's lane mask
+/// (`to_bitmask`) as its `LANES` bytes of 0 or 1.
+const MASK_BYTES: [u64; 1 << LANES] = {
+    let mut table = [0u64; 1 << LANES];
+    let mut m = 0;
+    while m < table.len() {
+        let mut l = 0;
+        while l < LANES {
+            table[m] |= (((m >> l) & 1) as u64) << (8 * l);
+            l += 1;
+        }
+        m += 1;
+    }
+    table
+};
+
 /// One packet's mirror intersections (mirror frame = system frame).
 #[derive(Clone, Copy)]
 struct Hit<I> {
@@ -761,13 +777,13 @@ impl ConeChain {
                 [load(isa, ox, i), load(isa, oy, i), load(isa, oz, i)],
                 [load(isa, dx, i), load(isa, dy, i), load(isa, dz, i)],
             );
-            let st = st.to_array();
-            let (refl, gh) = (refl.to_bitmask(), gh.to_bitmask());
-            for l in 0..LANES {
-                status[i + l] = st[l].to_bits() as u8;
-                reflected[i + l] = ((refl >> l) & 1) as u8;
-                ghost[i + l] = ((gh >> l) & 1) as u8;
-            }
+            // Whole-packet byte stores: the codes' low bytes, and each mask's bits spread
+            // into bytes by a table (the tail below writes the same bytes lane by lane).
+            let st = st.to_array().map(|code| code.to_bits() as u8);
+            status[i..i + LANES].copy_from_slice(&st);
+            let spread = |mask: V<I>| MASK_BYTES[mask.to_bitmask() as usize].to_le_bytes();
+            reflected[i..i + LANES].copy_from_slice(&spread(refl));
+            ghost[i..i + LANES].copy_from_slice(&spread(gh));
             let [px, py, sx, sy, lx, ly] = vals;
             store(pixel_x, i, px);
             store(pixel_y, i, py);
@@ -808,6 +824,34 @@ impl ConeChain {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every mask's bytes in `MASK_BYTES` are its bits, lane by lane, as a mask of that
+    /// packet's lanes gives them (`to_bitmask`), in both copies.
+    #[test]
+    fn mask_bytes_spread_each_lane_bit_to_its_byte() {
+        for (m, spread) in MASK_BYTES.iter().enumerate() {
+            let bytes = spread.to_le_bytes();
+            let lanes: [f64; LANES] = std::array::from_fn(|l| {
+                if (m >> l) & 1 == 1 {
+                    f64::from_bits(u64::MAX)
+                } else {
+                    0.0
+                }
+            });
+            assert_eq!(Pair::new_in(Portable, lanes).to_bitmask() as usize, m);
+            #[cfg(target_arch = "x86_64")]
+            if let Some(avx2) = Avx2::detect() {
+                assert_eq!(Pair::new_in(avx2, lanes).to_bitmask() as usize, m);
+            }
+            for (l, &b) in bytes.iter().enumerate() {
+                assert_eq!(
+                    u64::from(b),
+                    ((m >> l) & 1) as u64,
+                    "mask {m:#010b}, lane {l}"
+                );
+            }
+        }
+    }
 
     /// `from_code` lists the variants in the order of their codes, and maps every other byte
     /// to `Fallback`.
