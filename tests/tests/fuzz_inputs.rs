@@ -117,8 +117,8 @@ fn replay(target: &str, min_inputs: usize, body: fn(&[u8])) {
 // At least half of each count at the time of writing (2026-12-17, after round 12: scene
 // 3,659, overrides 2,905, mesh 1,019; after round 14: 3,933, 2,991, 1,019; after round 15:
 // 4,048, 3,024, 1,019; after round 16: 4,035, 3,026, 1,019; after round 17: 4,219, 3,026,
-// 1,019; after round 18: 4,226, 3,622, 1,019; after round 19: 4,226, 3,958, 1,019), so a
-// minimisation that shrinks a corpus still passes.
+// 1,019; after round 18: 4,226, 3,622, 1,019; after round 19: 4,226, 3,958, 1,019; after
+// round 20: 4,238, 4,151, 1,019), so a minimisation that shrinks a corpus still passes.
 
 #[test]
 fn scene_target_passes_its_committed_corpus() {
