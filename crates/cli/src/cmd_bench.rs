@@ -478,7 +478,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             // One sample buffer for every run, as a caller tracing many pixels keeps it: it
             // is allocated and its pages faulted in by an untimed first trace, on all
             // threads (docs/performance.md, footprint).
-            let buffer = Mutex::new(FootprintTrace::empty());
+            let buffer = Mutex::new(FootprintTrace::default());
             let traced = |out: &mut FootprintTrace| {
                 trace_footprint_into(&scene.rig, pixel, FOOTPRINT_RAYS, SEED, out);
                 (out.rays_traced, out.counts.clone())

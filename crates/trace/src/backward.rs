@@ -36,7 +36,9 @@ impl FootprintSample {
     };
 }
 
-#[derive(Clone, Debug)]
+/// A footprint's result; `FootprintTrace::default()` is a trace of no rays, to be filled by
+/// [`trace_footprint_into`].
+#[derive(Clone, Debug, Default)]
 pub struct FootprintTrace {
     pub pixel: Vec2,
     /// Image azimuth of the sensor point (radians).
@@ -81,22 +83,9 @@ pub fn trace_pupil_sample(
     }
 }
 
-impl FootprintTrace {
-    /// A trace of no rays, to be filled by [`trace_footprint_into`].
-    pub fn empty() -> FootprintTrace {
-        FootprintTrace {
-            pixel: Vec2::zeros(),
-            image_azimuth: 0.0,
-            rays_traced: 0,
-            counts: FateCounts::default(),
-            samples: Vec::new(),
-        }
-    }
-}
-
 /// Traces `rays` backward rays from a (fractional) pixel position, uniform over the pupil.
 pub fn trace_footprint(rig: &Rig, pixel: Vec2, rays: u64, seed: u64) -> FootprintTrace {
-    let mut trace = FootprintTrace::empty();
+    let mut trace = FootprintTrace::default();
     trace_footprint_into(rig, pixel, rays, seed, &mut trace);
     trace
 }
@@ -104,8 +93,8 @@ pub fn trace_footprint(rig: &Rig, pixel: Vec2, rays: u64, seed: u64) -> Footprin
 /// [`trace_footprint`] into an existing trace, reusing its sample buffer: the same result,
 /// bit for bit, whatever `out` held before. A caller tracing many pixels (or a benchmark
 /// repeating one) keeps one buffer, whose pages are then faulted in once: a fresh 4-million-
-/// ray trace is 300 MB, and the kernel's page faults took a fifth of its CPU time and did
-/// not scale with the threads (docs/performance.md, footprint).
+/// ray trace is 300 MB, and the operating system's page faults took a fifth of its CPU time
+/// and did not scale with the threads (docs/performance.md, footprint).
 pub fn trace_footprint_into(
     rig: &Rig,
     pixel: Vec2,

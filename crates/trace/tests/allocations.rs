@@ -103,7 +103,7 @@ fn tracing_does_not_allocate_per_ray() {
     // Into a buffer of the right length, a footprint trace allocates only per chunk (the
     // chunk counts, rayon's bookkeeping), never the samples: 64 chunks, far fewer than one
     // allocation per 1,000 rays.
-    let mut fp = katoptra_trace::FootprintTrace::empty();
+    let mut fp = katoptra_trace::FootprintTrace::default();
     let rays = 16_384 * 32;
     pool.install(|| katoptra_trace::trace_footprint_into(&analytic, pixel, rays, 1, &mut fp));
     let samples_at = fp.samples.as_ptr();

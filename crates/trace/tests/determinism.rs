@@ -63,7 +63,7 @@ fn footprint_into_a_used_buffer_equals_a_fresh_trace() {
     };
     let fresh = pool(1).install(|| trace_footprint(&rig, pixel, 30_000, 3));
     let want = bits(&fresh);
-    let mut buf = FootprintTrace::empty();
+    let mut buf = FootprintTrace::default();
     for (threads, other_rays) in [(1, 45_000), (2, 30_000), (2, 10_000), (1, 30_000)] {
         pool(threads).install(|| {
             trace_footprint_into(&rig, Vec2::new(100.5, 400.0), other_rays, 9, &mut buf);
