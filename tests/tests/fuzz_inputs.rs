@@ -37,18 +37,20 @@ fn scene_target_passes_the_bundled_scenes() {
 }
 
 #[test]
-fn mesh_target_passes_its_seeds_and_the_crash_it_found() {
+fn mesh_target_passes_its_seeds_and_the_crashes_it_found() {
     for path in files(&root().join("fuzz/seeds/mesh"), None) {
         common::mesh(&std::fs::read(&path).unwrap());
     }
-    // The input of the tobj overflow the mesh fuzzer found (docs/reliability.md), as an OBJ
-    // (option byte 0) and with flat, flipped normals (6).
-    let crash = root().join("crates/scene/tests/fixtures/face-normal-index-out-of-range.obj");
-    let obj = std::fs::read(crash).unwrap();
-    for options in [0u8, 6] {
-        let mut data = vec![options];
-        data.extend_from_slice(&obj);
-        common::mesh(&data);
+    // The inputs of the tobj overflow and of the sliver triangles' 2.4 GB fragment tree that
+    // the mesh fuzzer found (docs/reliability.md#fixed-problems), as OBJs (option byte 0) and
+    // with flat, flipped normals (6).
+    for fixture in ["face-normal-index-out-of-range.obj", "sliver-triangles.obj"] {
+        let obj = std::fs::read(root().join("crates/scene/tests/fixtures").join(fixture)).unwrap();
+        for options in [0u8, 6] {
+            let mut data = vec![options];
+            data.extend_from_slice(&obj);
+            common::mesh(&data);
+        }
     }
 }
 
@@ -118,7 +120,8 @@ fn replay(target: &str, min_inputs: usize, body: fn(&[u8])) {
 // 3,659, overrides 2,905, mesh 1,019; after round 14: 3,933, 2,991, 1,019; after round 15:
 // 4,048, 3,024, 1,019; after round 16: 4,035, 3,026, 1,019; after round 17: 4,219, 3,026,
 // 1,019; after round 18: 4,226, 3,622, 1,019; after round 19: 4,226, 3,958, 1,019; after
-// round 20: 4,238, 4,151, 1,019), so a minimisation that shrinks a corpus still passes.
+// round 20: 4,238, 4,151, 1,019; after round 21: 4,238, 4,166, 1,056), so a minimisation
+// that shrinks a corpus still passes.
 
 #[test]
 fn scene_target_passes_its_committed_corpus() {

@@ -37,6 +37,13 @@ const SPLIT_RATIO: f64 = 16.0;
 const MIN_FRAGMENT: f64 = 1e-5;
 /// At most this many levels of splitting per triangle.
 const MAX_SPLIT_DEPTH: u32 = 40;
+/// At most this many fragments per triangle. Only a sliver splits into many: one as long
+/// as the mesh is wide keeps failing [`SPLIT_RATIO`] down to [`MIN_FRAGMENT`], up to
+/// `1 / MIN_FRAGMENT` = 100,000 fragments, and a 2.6 KB OBJ of such slivers (found by the
+/// fuzz target `mesh`, docs/reliability.md#fixed-problems) built 10 million of them in 2.4
+/// GB. The bundled meshes' triangles stay far below the cap, and the cap changes no hit:
+/// fragments only decide which triangles a ray is tested against.
+const MAX_TRIANGLE_FRAGMENTS: usize = 1024;
 /// Relative inflation of fragment boxes (covers the round-off of the clipping).
 const BOX_PAD: f64 = 1e-9;
 /// Barycentric tolerance of the ray-triangle test, so that rays through a shared edge or
@@ -119,6 +126,7 @@ fn clip(p: &[Vec3], axis: usize, at: f64, keep_below: bool, out: &mut Vec<Vec3>)
 
 /// Boxes of the fragments of triangle `tri`, appended to `out`.
 fn fragments(tri: [Vec3; 3], min_size: f64, out: &mut Vec<(Vec3, Vec3)>) {
+    let start = out.len();
     let mut stack: Vec<(Vec<Vec3>, u32)> = vec![(tri.to_vec(), 0)];
     let mut below = Vec::new();
     let mut above = Vec::new();
@@ -127,7 +135,11 @@ fn fragments(tri: [Vec3; 3], min_size: f64, out: &mut Vec<(Vec3, Vec3)>) {
         let ext = hi - lo;
         let sa = 2.0 * (ext.x * ext.y + ext.y * ext.z + ext.z * ext.x);
         let axis = ext.imax();
+        // A split turns this polygon into at most two: the fragments made and pending stay
+        // within the cap.
+        let budget_left = out.len() - start + stack.len() + 2 <= MAX_TRIANGLE_FRAGMENTS;
         if depth >= MAX_SPLIT_DEPTH
+            || !budget_left
             || ext[axis] <= min_size
             || sa <= SPLIT_RATIO * polygon_area(&poly)
         {
@@ -1022,6 +1034,63 @@ mod tests {
                 .len(),
             1
         );
+    }
+
+    /// A sliver as long as the mesh is wide splits into at most [`MAX_TRIANGLE_FRAGMENTS`]
+    /// fragments (without the cap, about `1 / MIN_FRAGMENT` = 100,000: the fuzz target
+    /// `mesh`'s 2.4 GB input), and the boxes still cover the whole triangle; the benchmark's
+    /// 512 x 64 cone (the apex's slivers included) and the 2048 x 128 one stay below the cap,
+    /// so it changes no tree of theirs.
+    #[test]
+    fn fragments_per_triangle_are_capped_and_cover_the_triangle() {
+        let tri = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1e6, 1.0, 0.5),
+            Vec3::new(1e6, 1.0 + 1e-3, 0.5),
+        ];
+        let min_size = MIN_FRAGMENT * 1e6;
+        let mut boxes = Vec::new();
+        fragments(tri, min_size, &mut boxes);
+        assert!(boxes.len() <= MAX_TRIANGLE_FRAGMENTS, "{}", boxes.len());
+        assert!(boxes.len() > MAX_TRIANGLE_FRAGMENTS / 2, "{}", boxes.len());
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        for _ in 0..20_000 {
+            let (mut u, mut v) = (rng.random::<f64>(), rng.random::<f64>());
+            if u + v > 1.0 {
+                (u, v) = (1.0 - u, 1.0 - v);
+            }
+            let p = tri[0] + (tri[1] - tri[0]) * u + (tri[2] - tri[0]) * v;
+            let pad = 1e-9 * 1e6;
+            assert!(
+                boxes
+                    .iter()
+                    .any(|(lo, hi)| (0..3).all(|k| lo[k] - pad <= p[k] && p[k] <= hi[k] + pad)),
+                "{p:?} is in no fragment box"
+            );
+        }
+        for (az, h) in [(512, 64), (2048, 128)] {
+            let soup =
+                MirrorShape::Cone(Cone::new(106.6_f64.to_radians(), 40.0, 0.0)).tessellate(az, h);
+            let scale = soup.vertices.iter().map(|v| v.norm()).fold(0.0, f64::max);
+            let most = soup
+                .indices
+                .iter()
+                .map(|t| {
+                    let mut out = Vec::new();
+                    fragments(
+                        t.map(|i| soup.vertices[i as usize]),
+                        MIN_FRAGMENT * scale,
+                        &mut out,
+                    );
+                    out.len()
+                })
+                .max()
+                .unwrap();
+            assert!(
+                most < MAX_TRIANGLE_FRAGMENTS,
+                "{az} x {h}: {most} fragments"
+            );
+        }
     }
 
     #[test]

@@ -200,3 +200,31 @@ fn obj_face_indices_out_of_range_are_errors() {
     let soup = parse_mesh(ok.as_bytes(), MeshFormat::Obj, "m.obj", 1.0);
     assert!(soup.is_ok_and(|s| s.indices.len() == 2));
 }
+
+/// A 2.6 KB OBJ of sliver triangles, with coordinates up to 3e11 beside ones near 1 (the
+/// fuzz target `mesh` found it: the mesh mirror's fragment BVH split each sliver into up to
+/// 100,000 boxes, 10 million in all, 2.4 GB and 20 s), now loads with at most 1,024
+/// fragments a triangle, and a ray cast at it gives a finite hit or none.
+#[test]
+fn sliver_triangles_build_a_bounded_fragment_tree() {
+    use katoptra_optics::mirror::{MeshMirror, MeshNormals};
+    use katoptra_scene::{MeshFormat, parse_mesh};
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sliver-triangles.obj");
+    let bytes = std::fs::read(&fixture).unwrap();
+    let soup = parse_mesh(&bytes, MeshFormat::Obj, "sliver-triangles.obj", 1.0)
+        .expect("the fixture is a valid OBJ");
+    let mesh = MeshMirror::new(soup, MeshNormals::Interpolated, false).expect("a mesh");
+    let triangles = mesh.triangle_count();
+    assert!(triangles > 0);
+    assert!(
+        mesh.bvh_fragment_count() <= 1024 * triangles,
+        "{} fragments for {triangles} triangles",
+        mesh.bvh_fragment_count()
+    );
+    for target in mesh.vertices().iter().take(8) {
+        let origin = Vec3::new(0.0, 0.0, -100.0);
+        if let Some(hit) = mesh.intersect(&Ray::new(origin, target - origin), f64::INFINITY) {
+            assert!(hit.t.is_finite() && hit.point.iter().all(|x| x.is_finite()));
+        }
+    }
+}
