@@ -177,16 +177,61 @@ fn pool(threads: usize) -> Result<rayon::ThreadPool, Failure> {
         .map_err(|e| Failure::Internal(e.into()))
 }
 
-fn cpu_model() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|m| m.trim().to_string())
+/// The fields of the first processor's block of `/proc/cpuinfo` (proc(5)), by name.
+fn cpuinfo_fields() -> Vec<(String, String)> {
+    let text = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    text.lines()
+        .take_while(|l| !l.trim().is_empty())
+        .filter_map(|l| {
+            let (k, v) = l.split_once(':')?;
+            Some((k.trim().to_string(), v.trim().to_string()))
         })
-        .unwrap_or_else(|| "unknown".into())
+        .collect()
+}
+
+/// What identifies the CPU a run measured, so that figures from different machines are not
+/// compared as if from one (docs/performance.md, "The machine"): the model name, the vendor's
+/// family, model and stepping numbers, the clock the kernel reports (a virtual machine
+/// reports its nominal one), and the cache sizes of `/sys/devices/system/cpu/cpu0/cache`
+/// (sysfs-devices-system-cpu), `None` where the system does not say.
+fn cpu_identity() -> Value {
+    let fields = cpuinfo_fields();
+    let field = |name: &str| {
+        fields
+            .iter()
+            .find(|(k, _)| k == name)
+            .map(|(_, v)| v.clone())
+    };
+    let number = |name: &str| field(name).and_then(|v| v.parse::<u64>().ok());
+    let mut caches_kib = serde_json::Map::new();
+    for index in 0..8 {
+        let dir = format!("/sys/devices/system/cpu/cpu0/cache/index{index}");
+        let read = |f: &str| {
+            std::fs::read_to_string(format!("{dir}/{f}"))
+                .ok()
+                .map(|s| s.trim().to_string())
+        };
+        let (Some(level), Some(kind), Some(size)) = (read("level"), read("type"), read("size"))
+        else {
+            continue;
+        };
+        let suffix = match kind.as_str() {
+            "Data" => "d",
+            "Instruction" => "i",
+            _ => "",
+        };
+        if let Some(kib) = size.strip_suffix('K').and_then(|k| k.parse::<u64>().ok()) {
+            caches_kib.insert(format!("L{level}{suffix}"), json!(kib));
+        }
+    }
+    json!({
+        "vendor": field("vendor_id"),
+        "family": number("cpu family"),
+        "model": number("model"),
+        "stepping": number("stepping"),
+        "reported_mhz": field("cpu MHz").and_then(|v| v.parse::<f64>().ok()),
+        "caches_kib": caches_kib,
+    })
 }
 
 /// One result object.
@@ -566,7 +611,9 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         let out = json!({
             "katoptra": env!("CARGO_PKG_VERSION"),
             "machine": {
-                "cpu": cpu_model(),
+                "cpu": cpuinfo_fields().into_iter().find(|(k, _)| k == "model name")
+                    .map_or_else(|| "unknown".to_string(), |(_, v)| v),
+                "cpu_id": cpu_identity(),
                 "logical_cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
                 "threads_all": all,
                 "os": std::env::consts::OS,

@@ -267,4 +267,20 @@ fn bench_json_has_one_object_per_case_and_thread_count() {
         };
         assert_eq!(work, Some(expected), "{c}");
     }
+    // The machine block names the CPU by the numbers `/proc/cpuinfo` gives (where it exists).
+    if let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") {
+        let id = &v["machine"]["cpu_id"];
+        for (key, field) in [
+            ("family", "cpu family"),
+            ("model", "model"),
+            ("stepping", "stepping"),
+        ] {
+            let want = info
+                .lines()
+                .find(|l| l.split(':').next().map(str::trim) == Some(field))
+                .and_then(|l| l.split(':').nth(1))
+                .and_then(|n| n.trim().parse::<u64>().ok());
+            assert_eq!(id[key].as_u64(), want, "{key}: {id}");
+        }
+    }
 }

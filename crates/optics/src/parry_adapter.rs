@@ -39,11 +39,12 @@ const MIN_FRAGMENT: f64 = 1e-5;
 const MAX_SPLIT_DEPTH: u32 = 40;
 /// At most this many fragments per triangle. Only a sliver splits into many: one as long
 /// as the mesh is wide keeps failing [`SPLIT_RATIO`] down to [`MIN_FRAGMENT`], up to
-/// `1 / MIN_FRAGMENT` = 100,000 fragments, and a 2.6 KB OBJ of such slivers (found by the
-/// fuzz target `mesh`, docs/reliability.md#fixed-problems) built 10 million of them in 2.4
-/// GB. The bundled meshes' triangles stay far below the cap, and the cap changes no hit:
-/// fragments only decide which triangles a ray is tested against.
-const MAX_TRIANGLE_FRAGMENTS: usize = 1024;
+/// `1 / MIN_FRAGMENT` = 100,000 fragments, and a 2.6 KB OBJ of 167 such slivers (found by
+/// the fuzz target `mesh`, docs/reliability.md#fixed-problems) built 6,946,930 of them
+/// without the cap (counted with the cap lifted), 2.7 GB and 19 s. The bundled meshes'
+/// triangles stay far below the cap, and the cap changes no hit: fragments only decide
+/// which triangles a ray is tested against.
+pub const MAX_TRIANGLE_FRAGMENTS: usize = 1024;
 /// Relative inflation of fragment boxes (covers the round-off of the clipping).
 const BOX_PAD: f64 = 1e-9;
 /// Barycentric tolerance of the ray-triangle test, so that rays through a shared edge or

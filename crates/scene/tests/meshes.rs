@@ -201,13 +201,14 @@ fn obj_face_indices_out_of_range_are_errors() {
     assert!(soup.is_ok_and(|s| s.indices.len() == 2));
 }
 
-/// A 2.6 KB OBJ of sliver triangles, with coordinates up to 3e11 beside ones near 1 (the
-/// fuzz target `mesh` found it: the mesh mirror's fragment BVH split each sliver into up to
-/// 100,000 boxes, 10 million in all, 2.4 GB and 20 s), now loads with at most 1,024
-/// fragments a triangle, and a ray cast at it gives a finite hit or none.
+/// A 2.6 KB OBJ of 167 sliver triangles, with coordinates up to 3e11 beside ones near 1
+/// (the fuzz target `mesh` found it: the mesh mirror's fragment BVH split each sliver into
+/// up to 100,000 boxes, 6,946,930 in all, 2.7 GB and 19 s), now loads with at most
+/// `MAX_TRIANGLE_FRAGMENTS` (1,024) fragments a triangle, and a ray cast at it gives a
+/// finite hit or none.
 #[test]
 fn sliver_triangles_build_a_bounded_fragment_tree() {
-    use katoptra_optics::mirror::{MeshMirror, MeshNormals};
+    use katoptra_optics::mirror::{MAX_TRIANGLE_FRAGMENTS, MeshMirror, MeshNormals};
     use katoptra_scene::{MeshFormat, parse_mesh};
     let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sliver-triangles.obj");
     let bytes = std::fs::read(&fixture).unwrap();
@@ -217,7 +218,7 @@ fn sliver_triangles_build_a_bounded_fragment_tree() {
     let triangles = mesh.triangle_count();
     assert!(triangles > 0);
     assert!(
-        mesh.bvh_fragment_count() <= 1024 * triangles,
+        mesh.bvh_fragment_count() <= MAX_TRIANGLE_FRAGMENTS * triangles,
         "{} fragments for {triangles} triangles",
         mesh.bvh_fragment_count()
     );

@@ -15,7 +15,8 @@ use katoptra_optics::{
 };
 use katoptra_trace::bench::{self as wl, Kernel};
 use katoptra_trace::render::{
-    Cmj, PixelWindow, RenderSample, RenderSettings, pixel_sample, tiles, trace_render_sample,
+    CMJ_BATCH, Cmj, PixelWindow, RenderSample, RenderSettings, pixel_sample, tiles,
+    trace_render_sample,
 };
 use katoptra_trace::{ImportanceRegion, trace_footprint, trace_spot};
 use nalgebra::Isometry3;
@@ -156,6 +157,27 @@ fn sampling(c: &mut Criterion) {
                 .sum::<f64>()
         })
     });
+    // The render's batched draws of one pattern (`Cmj::sample_batch`, 16 samples a call, as
+    // `render_tile` draws them): 64 spp takes the power-of-two loop, 32 spp (a 5 x 7 grid)
+    // the general one. Both draw N samples, 64 and 128 pixels' worth.
+    for spp in [64u32, 32] {
+        let cmj = Cmj::new(spp);
+        group.bench_function(format!("cmj_sample_batch_{spp}spp"), |b| {
+            b.iter(|| {
+                let (mut x, mut y) = ([0.0; CMJ_BATCH], [0.0; CMJ_BATCH]);
+                let mut sum = 0.0;
+                for pixel in 0..N / spp {
+                    let pattern = black_box(pixel.wrapping_mul(0x9e37_79b9));
+                    for s0 in (0..spp).step_by(CMJ_BATCH) {
+                        let count = ((spp - s0) as usize).min(CMJ_BATCH);
+                        cmj.sample_batch(s0, count, pattern, &mut x, &mut y);
+                        sum += x[..count].iter().chain(&y[..count]).sum::<f64>();
+                    }
+                }
+                sum
+            })
+        });
+    }
     group.finish();
 
     let world = graticule();

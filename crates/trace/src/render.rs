@@ -363,6 +363,35 @@ impl Permutation {
         permutation_hash(i, self.mask, pattern).wrapping_add(pattern) & self.mask
     }
 
+    /// [`Self::apply`] of every lane of `v` (each `< len`), without a branch per lane: the
+    /// walk steps every lane still at or above `len` (a lane below `len` has stopped, as in
+    /// `apply`) until none is; each step is one vectorised pass over the lanes. The final
+    /// `(i + p) mod len` is `(i + (p mod len)) mod len` (the same number), one subtraction of
+    /// `len` at most since both terms are below `len`, in wrapping 32-bit arithmetic (a sum
+    /// that wraps is above `len`, and `t - len` wraps back to it).
+    #[inline(always)]
+    fn apply_batch(&self, v: &mut [u32; CMJ_BATCH], pattern: u32) {
+        let (len, w, p) = (self.len, self.mask, pattern);
+        for i in v.iter_mut() {
+            *i = permutation_hash(*i, w, p);
+        }
+        while v.iter().fold(false, |any, &i| any | (i >= len)) {
+            for i in v.iter_mut() {
+                let next = permutation_hash(*i, w, p);
+                *i = if *i >= len { next } else { *i };
+            }
+        }
+        let p_mod = (u64::from(p) % u64::from(len)) as u32;
+        for i in v.iter_mut() {
+            let t = i.wrapping_add(p_mod);
+            *i = if t < *i || t >= len {
+                t.wrapping_sub(len)
+            } else {
+                t
+            };
+        }
+    }
+
     #[inline]
     fn apply(&self, mut i: u32, pattern: u32) -> u32 {
         let (len, w, p) = (self.len, self.mask, pattern);
@@ -502,9 +531,10 @@ impl Cmj {
     /// `s0 + count <= n_samples`) into `x[..count]` and `y[..count]`: [`Self::sample`]'s
     /// numbers bit for bit. For power-of-two counts (with power-of-two `m` and `n`: 4, 16,
     /// 64, 256, ... samples) one branch-free loop over all `CMJ_BATCH` lanes, which the
-    /// compiler vectorises (lanes past `count` are computed and ignored), in a copy compiled
-    /// for AVX2 where the CPU has it (8 lanes of 32-bit multiplies per instruction, which
-    /// the baseline target's SSE2 lacks); otherwise `sample` one by one.
+    /// compiler vectorises (lanes past `count` are computed and ignored); for other counts
+    /// [`Self::general_batch`], loops over the lanes with the cycle walks stepped for all
+    /// lanes at once. Each in a copy compiled for AVX2 where the CPU has it (8 lanes of
+    /// 32-bit multiplies per instruction, which the baseline target's SSE2 lacks).
     #[inline]
     pub fn sample_batch(
         &self,
@@ -514,13 +544,11 @@ impl Cmj {
         x: &mut [f64; CMJ_BATCH],
         y: &mut [f64; CMJ_BATCH],
     ) {
-        let Some(pow2) = self.pow2() else {
-            for j in 0..count.min(CMJ_BATCH) {
-                let v = self.sample(s0 + j as u32, pattern);
-                (x[j], y[j]) = (v.x, v.y);
-            }
+        let count = count.min(CMJ_BATCH);
+        if count == 0 {
             return;
-        };
+        }
+        let pow2 = self.pow2();
         #[cfg(target_arch = "x86_64")]
         if katoptra_optics::lanes::Avx2::detect().is_some() {
             // The workspace's third of four `unsafe`s (the others: `ConeChain::run`, the
@@ -529,26 +557,88 @@ impl Cmj {
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2: `Avx2::detect` found it just above.
             unsafe {
-                self.pow2_batch_avx2(pow2, s0, pattern, x, y);
+                self.batch_avx2(pow2, s0, count, pattern, x, y);
             }
             return;
         }
-        self.pow2_batch(pow2, s0, pattern, x, y);
+        self.batch(pow2, s0, count, pattern, x, y);
     }
 
-    /// [`Self::pow2_batch`] for CPUs with AVX2 (integer operations and IEEE additions and
-    /// multiplications: the same bits as the baseline copy).
+    /// [`Self::batch`] for CPUs with AVX2 (integer operations and IEEE arithmetic: the same
+    /// bits as the baseline copy).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn pow2_batch_avx2(
+    fn batch_avx2(
         &self,
-        pow2: (u32, f64, f64, f64),
+        pow2: Option<(u32, f64, f64, f64)>,
         s0: u32,
+        count: usize,
         pattern: u32,
         x: &mut [f64; CMJ_BATCH],
         y: &mut [f64; CMJ_BATCH],
     ) {
-        self.pow2_batch(pow2, s0, pattern, x, y);
+        self.batch(pow2, s0, count, pattern, x, y);
+    }
+
+    /// The loop of [`Self::sample_batch`]: [`Self::pow2_batch`] with `pow2` (`Self::pow2`),
+    /// else [`Self::general_batch`].
+    #[inline(always)]
+    fn batch(
+        &self,
+        pow2: Option<(u32, f64, f64, f64)>,
+        s0: u32,
+        count: usize,
+        pattern: u32,
+        x: &mut [f64; CMJ_BATCH],
+        y: &mut [f64; CMJ_BATCH],
+    ) {
+        match pow2 {
+            Some(pow2) => self.pow2_batch(pow2, s0, pattern, x, y),
+            None => self.general_batch(s0, count, pattern, x, y),
+        }
+    }
+
+    /// [`Self::sample`] for samples `s0 .. s0 + count` (`1 <= count <= CMJ_BATCH`), any
+    /// sample count, each step a loop over all `CMJ_BATCH` lanes (lanes past `count` repeat
+    /// the last sample and are ignored). The column and row of a sample `s < N` are
+    /// `s - q m` and `q = trunc(s / m)` in `f64`: exact, since `s < 2^32` makes the
+    /// quotient's rounding error at most `2^-21`, less than the `1/m >= 2^-16` that
+    /// separates a non-integer `s / m` from the next integer (`m <= sqrt(N) < 2^16`).
+    #[inline(always)]
+    fn general_batch(
+        &self,
+        s0: u32,
+        count: usize,
+        pattern: u32,
+        x: &mut [f64; CMJ_BATCH],
+        y: &mut [f64; CMJ_BATCH],
+    ) {
+        let [p_all, p_x, p_y, p_jx, p_jy] = stream_seeds(pattern);
+        let last = s0 + (count as u32 - 1);
+        let mut s: [u32; CMJ_BATCH] =
+            std::array::from_fn(|j| s0.saturating_add(j as u32).min(last));
+        self.all.apply_batch(&mut s, p_all);
+        let m = self.x.len;
+        let (mut column, mut row) = ([0u32; CMJ_BATCH], [0u32; CMJ_BATCH]);
+        for j in 0..CMJ_BATCH {
+            (column[j], row[j]) = match self.m_shift {
+                Some(k) => (s[j] & self.x.mask, s[j] >> k),
+                None => {
+                    let q = (f64::from(s[j]) / f64::from(m)) as u32;
+                    (s[j] - q * m, q)
+                }
+            };
+        }
+        self.x.apply_batch(&mut column, p_x);
+        self.y.apply_batch(&mut row, p_y);
+        for j in 0..CMJ_BATCH {
+            let jx = hash_float(s[j], p_jx);
+            let jy = hash_float(s[j], p_jy);
+            x[j] = self
+                .by_m
+                .divide(column[j] as f64 + self.by_n.divide(row[j] as f64 + jx));
+            y[j] = self.by_count.divide(s[j] as f64 + jy);
+        }
     }
 
     /// The power-of-two loop of [`Self::sample_batch`]: `pow2` is `m`'s shift and the
@@ -723,17 +813,14 @@ mod tests {
                         "N {n_samples}, pattern {pattern:#x}, s {s}: {got:?} != {want:?}"
                     );
                 }
-                // The batches: the dispatched copy (AVX2 where the CPU has it) and, for
-                // power-of-two counts, the baseline copy of the loop; else the fallback.
+                // The batches: the dispatched copy (AVX2 where the CPU has it) and the
+                // baseline copy of the loop (power-of-two or general).
                 let (mut x, mut y) = ([f64::NAN; CMJ_BATCH], [f64::NAN; CMJ_BATCH]);
                 let (mut x2, mut y2) = ([f64::NAN; CMJ_BATCH], [f64::NAN; CMJ_BATCH]);
                 for s0 in (0..n_samples).step_by(CMJ_BATCH) {
                     let count = ((n_samples - s0) as usize).min(CMJ_BATCH);
                     cmj.sample_batch(s0, count, pattern, &mut x, &mut y);
-                    match cmj.pow2() {
-                        Some(p) => cmj.pow2_batch(p, s0, pattern, &mut x2, &mut y2),
-                        None => (x2, y2) = (x, y),
-                    }
+                    cmj.batch(cmj.pow2(), s0, count, pattern, &mut x2, &mut y2);
                     for j in 0..count {
                         assert_eq!(
                             (x[j].to_bits(), y[j].to_bits()),

@@ -12,6 +12,7 @@ mod plane;
 mod quadric;
 mod tessellate;
 
+pub use crate::parry_adapter::MAX_TRIANGLE_FRAGMENTS;
 pub use cone::Cone;
 pub use mesh::{MeshError, MeshMirror, MeshNormals};
 pub use plane::PlaneMirror;
