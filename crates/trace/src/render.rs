@@ -492,6 +492,20 @@ fn stream_seeds(pattern: u32) -> [u32; 5] {
     .map(|k| pattern.wrapping_mul(k))
 }
 
+/// `m`'s shift and the reciprocals of `m`, `n` and `N`, when all three are powers of two
+/// ([`Cmj::pow2`]).
+type Pow2 = (u32, f64, f64, f64);
+
+/// One call's arguments of [`Cmj::sample_batch`] (for its one AVX2 dispatch): samples
+/// `s0 .. s0 + count` of pattern `pattern`, into `x` and `y`.
+struct Draw<'a> {
+    s0: u32,
+    count: usize,
+    pattern: u32,
+    x: &'a mut [f64; CMJ_BATCH],
+    y: &'a mut [f64; CMJ_BATCH],
+}
+
 /// Samples per [`Cmj::sample_batch`] call.
 pub const CMJ_BATCH: usize = 16;
 // `render_tile` hands each batch of patterns to `trace_render_batch` whole.
@@ -518,7 +532,7 @@ impl Cmj {
     /// When `N`, `m` and `n` are powers of two: `m`'s shift and the reciprocals of `m`, `n`
     /// and `N`, for [`Cmj::sample_batch`]'s branch-free loop.
     #[inline]
-    fn pow2(&self) -> Option<(u32, f64, f64, f64)> {
+    fn pow2(&self) -> Option<Pow2> {
         Some((
             self.m_shift?,
             self.by_m.reciprocal?,
@@ -557,41 +571,50 @@ impl Cmj {
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2: `Avx2::detect` found it just above.
             unsafe {
-                self.batch_avx2(pow2, s0, count, pattern, x, y);
+                self.batch_avx2(
+                    pow2,
+                    Draw {
+                        s0,
+                        count,
+                        pattern,
+                        x,
+                        y,
+                    },
+                );
             }
             return;
         }
-        self.batch(pow2, s0, count, pattern, x, y);
+        self.batch(
+            pow2,
+            Draw {
+                s0,
+                count,
+                pattern,
+                x,
+                y,
+            },
+        );
     }
 
     /// [`Self::batch`] for CPUs with AVX2 (integer operations and IEEE arithmetic: the same
     /// bits as the baseline copy).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn batch_avx2(
-        &self,
-        pow2: Option<(u32, f64, f64, f64)>,
-        s0: u32,
-        count: usize,
-        pattern: u32,
-        x: &mut [f64; CMJ_BATCH],
-        y: &mut [f64; CMJ_BATCH],
-    ) {
-        self.batch(pow2, s0, count, pattern, x, y);
+    fn batch_avx2(&self, pow2: Option<Pow2>, draw: Draw<'_>) {
+        self.batch(pow2, draw);
     }
 
     /// The loop of [`Self::sample_batch`]: [`Self::pow2_batch`] with `pow2` (`Self::pow2`),
     /// else [`Self::general_batch`].
     #[inline(always)]
-    fn batch(
-        &self,
-        pow2: Option<(u32, f64, f64, f64)>,
-        s0: u32,
-        count: usize,
-        pattern: u32,
-        x: &mut [f64; CMJ_BATCH],
-        y: &mut [f64; CMJ_BATCH],
-    ) {
+    fn batch(&self, pow2: Option<Pow2>, draw: Draw<'_>) {
+        let Draw {
+            s0,
+            count,
+            pattern,
+            x,
+            y,
+        } = draw;
         match pow2 {
             Some(pow2) => self.pow2_batch(pow2, s0, pattern, x, y),
             None => self.general_batch(s0, count, pattern, x, y),
@@ -820,7 +843,14 @@ mod tests {
                 for s0 in (0..n_samples).step_by(CMJ_BATCH) {
                     let count = ((n_samples - s0) as usize).min(CMJ_BATCH);
                     cmj.sample_batch(s0, count, pattern, &mut x, &mut y);
-                    cmj.batch(cmj.pow2(), s0, count, pattern, &mut x2, &mut y2);
+                    let draw = Draw {
+                        s0,
+                        count,
+                        pattern,
+                        x: &mut x2,
+                        y: &mut y2,
+                    };
+                    cmj.batch(cmj.pow2(), draw);
                     for j in 0..count {
                         assert_eq!(
                             (x[j].to_bits(), y[j].to_bits()),
