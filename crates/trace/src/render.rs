@@ -344,6 +344,8 @@ pub fn permute(i: u32, len: u32, pattern: u32) -> u32 {
 struct Permutation {
     len: u32,
     mask: u32,
+    /// `1 / len`, rounded.
+    reciprocal: f64,
 }
 
 impl Permutation {
@@ -351,7 +353,27 @@ impl Permutation {
         Permutation {
             len,
             mask: permutation_mask(len),
+            reciprocal: 1.0 / f64::from(len),
         }
+    }
+
+    /// `p mod len`, without an integer division: `q = trunc(p / len)` from the rounded
+    /// reciprocal is within 1 of the true quotient (relative error about `2^-52` on a
+    /// quotient below `2^32`), and one correction of `p - q len` (exact in `i64`) lands in
+    /// `0..len`.
+    #[inline(always)]
+    fn modulo(&self, p: u32) -> u32 {
+        let len = i64::from(self.len);
+        let q = (f64::from(p) * self.reciprocal) as i64;
+        let r = i64::from(p) - q * len;
+        let r = if r < 0 {
+            r + len
+        } else if r >= len {
+            r - len
+        } else {
+            r
+        };
+        r as u32
     }
 
     /// [`Self::apply`] when `len` is a power of two (`mask == len - 1`), without the cycle
@@ -369,21 +391,21 @@ impl Permutation {
     /// `(i + p) mod len` is `(i + (p mod len)) mod len` (the same number), one subtraction of
     /// `len` at most since both terms are below `len`, in wrapping 32-bit arithmetic (a sum
     /// that wraps is above `len`, and `t - len` wraps back to it).
+    /// Lane `j` is permuted with pattern `p[j]`.
     #[inline(always)]
-    fn apply_batch(&self, v: &mut [u32; CMJ_BATCH], pattern: u32) {
-        let (len, w, p) = (self.len, self.mask, pattern);
-        for i in v.iter_mut() {
+    fn apply_batch(&self, v: &mut [u32; CMJ_BATCH], p: &[u32; CMJ_BATCH]) {
+        let (len, w) = (self.len, self.mask);
+        for (i, &p) in v.iter_mut().zip(p) {
             *i = permutation_hash(*i, w, p);
         }
         while v.iter().fold(false, |any, &i| any | (i >= len)) {
-            for i in v.iter_mut() {
+            for (i, &p) in v.iter_mut().zip(p) {
                 let next = permutation_hash(*i, w, p);
                 *i = if *i >= len { next } else { *i };
             }
         }
-        let p_mod = (u64::from(p) % u64::from(len)) as u32;
-        for i in v.iter_mut() {
-            let t = i.wrapping_add(p_mod);
+        for (i, &p) in v.iter_mut().zip(p) {
+            let t = i.wrapping_add(self.modulo(p));
             *i = if t < *i || t >= len {
                 t.wrapping_sub(len)
             } else {
@@ -496,12 +518,11 @@ fn stream_seeds(pattern: u32) -> [u32; 5] {
 /// ([`Cmj::pow2`]).
 type Pow2 = (u32, f64, f64, f64);
 
-/// One call's arguments of [`Cmj::sample_batch`] (for its one AVX2 dispatch): samples
-/// `s0 .. s0 + count` of pattern `pattern`, into `x` and `y`.
+/// One call's lanes of [`Cmj::sample_lanes`] (for its one AVX2 dispatch): lane `j` is
+/// sample `s[j]` of pattern `patterns[j]`, into `x[j]` and `y[j]`.
 struct Draw<'a> {
-    s0: u32,
-    count: usize,
-    pattern: u32,
+    s: &'a [u32; CMJ_BATCH],
+    patterns: &'a [u32; CMJ_BATCH],
     x: &'a mut [f64; CMJ_BATCH],
     y: &'a mut [f64; CMJ_BATCH],
 }
@@ -543,12 +564,8 @@ impl Cmj {
 
     /// Samples `s0 .. s0 + count` of pattern `pattern` (`count <= CMJ_BATCH`,
     /// `s0 + count <= n_samples`) into `x[..count]` and `y[..count]`: [`Self::sample`]'s
-    /// numbers bit for bit. For power-of-two counts (with power-of-two `m` and `n`: 4, 16,
-    /// 64, 256, ... samples) one branch-free loop over all `CMJ_BATCH` lanes, which the
-    /// compiler vectorises (lanes past `count` are computed and ignored); for other counts
-    /// [`Self::general_batch`], loops over the lanes with the cycle walks stepped for all
-    /// lanes at once. Each in a copy compiled for AVX2 where the CPU has it (8 lanes of
-    /// 32-bit multiplies per instruction, which the baseline target's SSE2 lacks).
+    /// numbers bit for bit ([`Self::sample_lanes`], the lanes past `count` repeating the
+    /// last sample).
     #[inline]
     pub fn sample_batch(
         &self,
@@ -562,7 +579,28 @@ impl Cmj {
         if count == 0 {
             return;
         }
+        let last = s0 + (count as u32 - 1);
+        let s = std::array::from_fn(|j| s0.saturating_add(j as u32).min(last));
+        self.sample_lanes(&s, &[pattern; CMJ_BATCH], x, y);
+    }
+
+    /// Lane `j`: sample `s[j] < n_samples` of pattern `patterns[j]`, into `x[j]` and `y[j]`:
+    /// [`Self::sample`]'s numbers bit for bit, for `CMJ_BATCH` samples of any pixels at once.
+    /// For power-of-two counts (with power-of-two `m` and `n`: 4, 16, 64, 256, ... samples)
+    /// one branch-free loop over the lanes, which the compiler vectorises; for other counts
+    /// [`Self::general_batch`], loops over the lanes with the cycle walks stepped for all
+    /// lanes at once. Each in a copy compiled for AVX2 where the CPU has it (8 lanes of
+    /// 32-bit multiplies per instruction, which the baseline target's SSE2 lacks).
+    #[inline]
+    pub fn sample_lanes(
+        &self,
+        s: &[u32; CMJ_BATCH],
+        patterns: &[u32; CMJ_BATCH],
+        x: &mut [f64; CMJ_BATCH],
+        y: &mut [f64; CMJ_BATCH],
+    ) {
         let pow2 = self.pow2();
+        let draw = Draw { s, patterns, x, y };
         #[cfg(target_arch = "x86_64")]
         if katoptra_optics::lanes::Avx2::detect().is_some() {
             // The workspace's third of four `unsafe`s (the others: `ConeChain::run`, the
@@ -571,29 +609,11 @@ impl Cmj {
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2: `Avx2::detect` found it just above.
             unsafe {
-                self.batch_avx2(
-                    pow2,
-                    Draw {
-                        s0,
-                        count,
-                        pattern,
-                        x,
-                        y,
-                    },
-                );
+                self.batch_avx2(pow2, draw);
             }
             return;
         }
-        self.batch(
-            pow2,
-            Draw {
-                s0,
-                count,
-                pattern,
-                x,
-                y,
-            },
-        );
+        self.batch(pow2, draw);
     }
 
     /// [`Self::batch`] for CPUs with AVX2 (integer operations and IEEE arithmetic: the same
@@ -604,43 +624,27 @@ impl Cmj {
         self.batch(pow2, draw);
     }
 
-    /// The loop of [`Self::sample_batch`]: [`Self::pow2_batch`] with `pow2` (`Self::pow2`),
+    /// The loop of [`Self::sample_lanes`]: [`Self::pow2_batch`] with `pow2` (`Self::pow2`),
     /// else [`Self::general_batch`].
     #[inline(always)]
     fn batch(&self, pow2: Option<Pow2>, draw: Draw<'_>) {
-        let Draw {
-            s0,
-            count,
-            pattern,
-            x,
-            y,
-        } = draw;
         match pow2 {
-            Some(pow2) => self.pow2_batch(pow2, s0, pattern, x, y),
-            None => self.general_batch(s0, count, pattern, x, y),
+            Some(pow2) => self.pow2_batch(pow2, draw),
+            None => self.general_batch(draw),
         }
     }
 
-    /// [`Self::sample`] for samples `s0 .. s0 + count` (`1 <= count <= CMJ_BATCH`), any
-    /// sample count, each step a loop over all `CMJ_BATCH` lanes (lanes past `count` repeat
-    /// the last sample and are ignored). The column and row of a sample `s < N` are
-    /// `s - q m` and `q = trunc(s / m)` in `f64`: exact, since `s < 2^32` makes the
-    /// quotient's rounding error at most `2^-21`, less than the `1/m >= 2^-16` that
-    /// separates a non-integer `s / m` from the next integer (`m <= sqrt(N) < 2^16`).
+    /// [`Self::sample_lanes`] for any sample count, each step a loop over all `CMJ_BATCH`
+    /// lanes. The column and row of a sample `s < N` are `s - q m` and `q = trunc(s / m)`
+    /// in `f64`: exact, since `s < 2^32` makes the quotient's rounding error at most
+    /// `2^-21`, less than the `1/m >= 2^-16` that separates a non-integer `s / m` from the
+    /// next integer (`m <= sqrt(N) < 2^16`).
     #[inline(always)]
-    fn general_batch(
-        &self,
-        s0: u32,
-        count: usize,
-        pattern: u32,
-        x: &mut [f64; CMJ_BATCH],
-        y: &mut [f64; CMJ_BATCH],
-    ) {
-        let [p_all, p_x, p_y, p_jx, p_jy] = stream_seeds(pattern);
-        let last = s0 + (count as u32 - 1);
-        let mut s: [u32; CMJ_BATCH] =
-            std::array::from_fn(|j| s0.saturating_add(j as u32).min(last));
-        self.all.apply_batch(&mut s, p_all);
+    fn general_batch(&self, Draw { s, patterns, x, y }: Draw<'_>) {
+        let seeds = patterns.map(stream_seeds);
+        let stream = |k: usize| -> [u32; CMJ_BATCH] { std::array::from_fn(|j| seeds[j][k]) };
+        let mut s = *s;
+        self.all.apply_batch(&mut s, &stream(0));
         let m = self.x.len;
         let (mut column, mut row) = ([0u32; CMJ_BATCH], [0u32; CMJ_BATCH]);
         for j in 0..CMJ_BATCH {
@@ -652,11 +656,12 @@ impl Cmj {
                 }
             };
         }
-        self.x.apply_batch(&mut column, p_x);
-        self.y.apply_batch(&mut row, p_y);
+        self.x.apply_batch(&mut column, &stream(1));
+        self.y.apply_batch(&mut row, &stream(2));
+        let (p_jx, p_jy) = (stream(3), stream(4));
         for j in 0..CMJ_BATCH {
-            let jx = hash_float(s[j], p_jx);
-            let jy = hash_float(s[j], p_jy);
+            let jx = hash_float(s[j], p_jx[j]);
+            let jy = hash_float(s[j], p_jy[j]);
             x[j] = self
                 .by_m
                 .divide(column[j] as f64 + self.by_n.divide(row[j] as f64 + jx));
@@ -664,22 +669,15 @@ impl Cmj {
         }
     }
 
-    /// The power-of-two loop of [`Self::sample_batch`]: `pow2` is `m`'s shift and the
+    /// The power-of-two loop of [`Self::sample_lanes`]: `pow2` is `m`'s shift and the
     /// reciprocals of `m`, `n` and `N`.
     #[inline(always)]
-    fn pow2_batch(
-        &self,
-        (k, rm, rn, rc): (u32, f64, f64, f64),
-        s0: u32,
-        pattern: u32,
-        x: &mut [f64; CMJ_BATCH],
-        y: &mut [f64; CMJ_BATCH],
-    ) {
-        let [p_all, p_x, p_y, p_jx, p_jy] = stream_seeds(pattern);
+    fn pow2_batch(&self, (k, rm, rn, rc): Pow2, Draw { s, patterns, x, y }: Draw<'_>) {
         for j in 0..CMJ_BATCH {
             // `sample`'s steps, with the divisions by powers of two as the multiplications
             // by their reciprocals that `Divisor::divide` does.
-            let s = self.all.apply_pow2(s0.wrapping_add(j as u32), p_all);
+            let [p_all, p_x, p_y, p_jx, p_jy] = stream_seeds(patterns[j]);
+            let s = self.all.apply_pow2(s[j], p_all);
             let sx = self.x.apply_pow2(s & self.x.mask, p_x);
             let sy = self.y.apply_pow2(s >> k, p_y);
             let jx = hash_float(s, p_jx);
@@ -724,11 +722,52 @@ fn pixel_sample_from(area: Vec2, pupil: Vec2) -> (Vec2, Vec2) {
     (area - Vec2::new(0.5, 0.5), concentric_disk(pupil))
 }
 
+/// The samples [`render_tile`] has queued for its next batch, lane by lane: the pixel, the
+/// sample index and the pixel's two pattern seeds (pixel area, pupil). The first `n` lanes
+/// are queued; the others hold earlier lanes' values (valid samples, computed and ignored).
+#[derive(Default)]
+struct SampleQueue {
+    n: usize,
+    x: [u32; CMJ_BATCH],
+    y: [u32; CMJ_BATCH],
+    s: [u32; CMJ_BATCH],
+    area: [u32; CMJ_BATCH],
+    pupil: [u32; CMJ_BATCH],
+}
+
+/// Traces the queued samples of `queue` as one batch, handing each to `sink` in queue order.
+fn trace_queue(
+    rig: &Rig,
+    chain: Option<&ConeChain>,
+    world: &World,
+    cmj: &Cmj,
+    queue: &SampleQueue,
+    sink: &mut impl FnMut(u32, u32, &RenderSample),
+) {
+    // `pixel_sample`'s numbers, the patterns drawn for all lanes at once.
+    let ([mut ax, mut ay], [mut px, mut py]) = ([[0.0; CMJ_BATCH]; 2], [[0.0; CMJ_BATCH]; 2]);
+    cmj.sample_lanes(&queue.s, &queue.area, &mut ax, &mut ay);
+    cmj.sample_lanes(&queue.s, &queue.pupil, &mut px, &mut py);
+    let mut batch = PupilSamples::default();
+    for j in 0..queue.n {
+        let (offset, stop_unit) =
+            pixel_sample_from(Vec2::new(ax[j], ay[j]), Vec2::new(px[j], py[j]));
+        let p = Vec2::new(queue.x[j] as f64, queue.y[j] as f64) + offset;
+        (batch.pixel_x[j], batch.pixel_y[j]) = (p.x, p.y);
+        (batch.stop_x[j], batch.stop_y[j]) = (stop_unit.x, stop_unit.y);
+    }
+    trace_render_batch(rig, chain, world, &batch, queue.n, |j, sample| {
+        sink(queue.x[j], queue.y[j], sample)
+    });
+}
+
 /// Renders one tile: the pixels of `tile.pixels`, row by row, `settings.spp` samples each,
 /// in sample order, each handed to `sink(x, y, sample)` with the pixel's sensor coordinates.
 /// The tile's random stream is `chunk_rng(seed, Stream::Render, tile.index)`; it supplies two
 /// pattern seeds to every pixel of the whole tile in row-major order (also to the pixels
 /// outside the window, which are skipped), so a pixel's samples do not depend on the window.
+/// The samples are traced `CMJ_BATCH` at a time in that order, a batch spanning pixels
+/// where `spp` is not a multiple of it, so no lane is wasted at any sample count.
 /// Deterministic; does not allocate.
 pub fn render_tile(
     rig: &Rig,
@@ -742,33 +781,33 @@ pub fn render_tile(
     let chain = ConeChain::new(rig);
     let mut rng = chunk_rng(settings.seed, Stream::Render, tile.index);
     let t = tile.full;
+    let mut queue = SampleQueue::default();
     for y in t.y0..t.y0 + t.height {
         for x in t.x0..t.x0 + t.width {
-            let patterns = [rng.random::<u32>(), rng.random::<u32>()];
+            let [area, pupil] = [rng.random::<u32>(), rng.random::<u32>()];
             if !tile.pixels.contains(x, y) {
                 continue;
             }
-            let centre = Vec2::new(x as f64, y as f64);
-            // `pixel_sample`'s numbers, the patterns drawn `CMJ_BATCH` samples at a time.
-            let ([mut ax, mut ay], [mut px, mut py]) =
-                ([[0.0; CMJ_BATCH]; 2], [[0.0; CMJ_BATCH]; 2]);
-            let mut batch = PupilSamples::default();
-            for s0 in (0..spp).step_by(CMJ_BATCH) {
-                let count = ((spp - s0) as usize).min(CMJ_BATCH);
-                cmj.sample_batch(s0, count, patterns[0], &mut ax, &mut ay);
-                cmj.sample_batch(s0, count, patterns[1], &mut px, &mut py);
-                for j in 0..count {
-                    let (offset, stop_unit) =
-                        pixel_sample_from(Vec2::new(ax[j], ay[j]), Vec2::new(px[j], py[j]));
-                    let p = centre + offset;
-                    (batch.pixel_x[j], batch.pixel_y[j]) = (p.x, p.y);
-                    (batch.stop_x[j], batch.stop_y[j]) = (stop_unit.x, stop_unit.y);
+            // The pixel's samples, as many lanes at a time as the batch has left.
+            let mut s0 = 0;
+            while s0 < spp {
+                let n = queue.n;
+                let take = (CMJ_BATCH - n).min((spp - s0) as usize);
+                for (k, j) in (n..n + take).enumerate() {
+                    (queue.x[j], queue.y[j], queue.s[j]) = (x, y, s0 + k as u32);
+                    (queue.area[j], queue.pupil[j]) = (area, pupil);
                 }
-                trace_render_batch(rig, chain.as_ref(), world, &batch, count, |_, sample| {
-                    sink(x, y, sample)
-                });
+                queue.n += take;
+                s0 += take as u32;
+                if queue.n == CMJ_BATCH {
+                    trace_queue(rig, chain.as_ref(), world, &cmj, &queue, &mut sink);
+                    queue.n = 0;
+                }
             }
         }
+    }
+    if queue.n > 0 {
+        trace_queue(rig, chain.as_ref(), world, &cmj, &queue, &mut sink);
     }
 }
 
@@ -843,10 +882,12 @@ mod tests {
                 for s0 in (0..n_samples).step_by(CMJ_BATCH) {
                     let count = ((n_samples - s0) as usize).min(CMJ_BATCH);
                     cmj.sample_batch(s0, count, pattern, &mut x, &mut y);
+                    let last = s0 + (count as u32 - 1);
+                    let lanes: [u32; CMJ_BATCH] =
+                        std::array::from_fn(|j| (s0 + j as u32).min(last));
                     let draw = Draw {
-                        s0,
-                        count,
-                        pattern,
+                        s: &lanes,
+                        patterns: &[pattern; CMJ_BATCH],
                         x: &mut x2,
                         y: &mut y2,
                     };
@@ -867,6 +908,86 @@ mod tests {
                         );
                     }
                 }
+            }
+        }
+    }
+
+    /// Lanes of different pixels (sample indices and patterns that differ lane by lane, as
+    /// `render_tile`'s batches across pixels give them) get Kensler's numbers lane by lane,
+    /// in the dispatched copy and the baseline one.
+    #[test]
+    fn lanes_of_different_patterns_give_kenslers_numbers_bit_for_bit() {
+        for n_samples in (1u32..=70).chain([256, 1000, 4096]) {
+            let cmj = Cmj::new(n_samples);
+            for round in 0..8u32 {
+                let s: [u32; CMJ_BATCH] =
+                    std::array::from_fn(|j| (j as u32 * 7 + round * 13) % n_samples);
+                let patterns: [u32; CMJ_BATCH] = std::array::from_fn(|j| {
+                    (j as u32 + 16 * round).wrapping_mul(0x9e37_79b9) ^ 0x0123_4567
+                });
+                let (mut x, mut y) = ([f64::NAN; CMJ_BATCH], [f64::NAN; CMJ_BATCH]);
+                let (mut x2, mut y2) = ([f64::NAN; CMJ_BATCH], [f64::NAN; CMJ_BATCH]);
+                cmj.sample_lanes(&s, &patterns, &mut x, &mut y);
+                let draw = Draw {
+                    s: &s,
+                    patterns: &patterns,
+                    x: &mut x2,
+                    y: &mut y2,
+                };
+                cmj.batch(cmj.pow2(), draw);
+                for j in 0..CMJ_BATCH {
+                    let want = kensler_cmj(s[j], n_samples, patterns[j]);
+                    for (got_x, got_y) in [(x[j], y[j]), (x2[j], y2[j])] {
+                        assert!(
+                            got_x.to_bits() == want.x.to_bits()
+                                && got_y.to_bits() == want.y.to_bits(),
+                            "N {n_samples}, lane {j}: s {}, pattern {:#x}: ({got_x}, {got_y}) != {want:?}",
+                            s[j],
+                            patterns[j]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// `Permutation::modulo` is `p mod len` for lengths and patterns at the ends of `u32`.
+    #[test]
+    fn modulo_without_division_is_exact() {
+        let lens = [
+            1u32,
+            2,
+            3,
+            5,
+            7,
+            36,
+            1000,
+            65_537,
+            1 << 31,
+            (1 << 31) + 1,
+            u32::MAX - 1,
+            u32::MAX,
+        ];
+        let ps = [
+            0u32,
+            1,
+            2,
+            35,
+            36,
+            37,
+            0x7fff_ffff,
+            0x8000_0000,
+            0x9e37_79b9,
+            u32::MAX - 1,
+            u32::MAX,
+        ];
+        for len in lens {
+            let perm = Permutation::new(len);
+            for p in ps
+                .into_iter()
+                .chain((0..1000).map(|k: u32| k.wrapping_mul(0x6935_fa69)))
+            {
+                assert_eq!(perm.modulo(p), p % len, "{p} mod {len}");
             }
         }
     }
