@@ -649,7 +649,7 @@ impl ParryMesh {
         #[cfg(target_arch = "x86_64")]
         if avx2 && let Some(token) = crate::lanes::Avx2::detect() {
             // The workspace's fourth `unsafe` (after `ConeChain::run`, the `avx` module of
-            // `lanes.rs` and `Cmj::sample_batch`): calling a function compiled for CPU
+            // `lanes.rs` and `Cmj::sample_lanes`): calling a function compiled for CPU
             // features the baseline target lacks.
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.

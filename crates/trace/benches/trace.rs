@@ -157,9 +157,9 @@ fn sampling(c: &mut Criterion) {
                 .sum::<f64>()
         })
     });
-    // The render's batched draws of one pattern (`Cmj::sample_batch`, 16 samples a call, as
-    // `render_tile` draws them): 64 spp takes the power-of-two loop, 32 spp (a 5 x 7 grid)
-    // the general one. Both draw N samples, 64 and 128 pixels' worth.
+    // Batched draws of one pattern (`Cmj::sample_batch`, 16 samples a call, through the
+    // `Cmj::sample_lanes` that `render_tile` calls): 64 spp takes the power-of-two loop, 32
+    // spp (a 5 x 7 grid) the general one. Both draw N samples, 64 and 128 pixels' worth.
     for spp in [64u32, 32] {
         let cmj = Cmj::new(spp);
         group.bench_function(format!("cmj_sample_batch_{spp}spp"), |b| {

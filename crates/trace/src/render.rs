@@ -527,7 +527,7 @@ struct Draw<'a> {
     y: &'a mut [f64; CMJ_BATCH],
 }
 
-/// Samples per [`Cmj::sample_batch`] call.
+/// Lanes per [`Cmj::sample_lanes`] call (and samples per [`Cmj::sample_batch`] call).
 pub const CMJ_BATCH: usize = 16;
 // `render_tile` hands each batch of patterns to `trace_render_batch` whole.
 const _: () = assert!(CMJ_BATCH == BACKWARD_BATCH);
@@ -551,7 +551,7 @@ impl Cmj {
     }
 
     /// When `N`, `m` and `n` are powers of two: `m`'s shift and the reciprocals of `m`, `n`
-    /// and `N`, for [`Cmj::sample_batch`]'s branch-free loop.
+    /// and `N`, for [`Cmj::sample_lanes`]' branch-free loop.
     #[inline]
     fn pow2(&self) -> Option<Pow2> {
         Some((
