@@ -178,7 +178,10 @@ fn pool(threads: usize) -> Result<rayon::ThreadPool, Failure> {
 }
 
 /// The fields of the first processor's block of `/proc/cpuinfo` (proc(5)), by name.
-fn cpuinfo_fields() -> Vec<(String, String)> {
+type CpuInfo = Vec<(String, String)>;
+
+/// `/proc/cpuinfo`'s first processor block (empty where there is none).
+fn cpuinfo_fields() -> CpuInfo {
     let text = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
     text.lines()
         .take_while(|l| !l.trim().is_empty())
@@ -194,14 +197,8 @@ fn cpuinfo_fields() -> Vec<(String, String)> {
 /// family, model and stepping numbers, the clock the kernel reports (a virtual machine
 /// reports its nominal one), and the cache sizes of `/sys/devices/system/cpu/cpu0/cache`
 /// (sysfs-devices-system-cpu), `None` where the system does not say.
-fn cpu_identity() -> Value {
-    let fields = cpuinfo_fields();
-    let field = |name: &str| {
-        fields
-            .iter()
-            .find(|(k, _)| k == name)
-            .map(|(_, v)| v.clone())
-    };
+fn cpu_identity(fields: &CpuInfo) -> Value {
+    let field = |name: &str| cpuinfo_field(fields, name);
     let number = |name: &str| field(name).and_then(|v| v.parse::<u64>().ok());
     let mut caches_kib = serde_json::Map::new();
     for index in 0..8 {
@@ -232,6 +229,14 @@ fn cpu_identity() -> Value {
         "reported_mhz": field("cpu MHz").and_then(|v| v.parse::<f64>().ok()),
         "caches_kib": caches_kib,
     })
+}
+
+/// The value of field `name` of `fields`.
+fn cpuinfo_field(fields: &CpuInfo, name: &str) -> Option<String> {
+    fields
+        .iter()
+        .find(|(k, _)| k == name)
+        .map(|(_, v)| v.clone())
 }
 
 /// One result object.
@@ -608,12 +613,12 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         }
     }
     if args.json {
+        let cpuinfo = cpuinfo_fields();
         let out = json!({
             "katoptra": env!("CARGO_PKG_VERSION"),
             "machine": {
-                "cpu": cpuinfo_fields().into_iter().find(|(k, _)| k == "model name")
-                    .map_or_else(|| "unknown".to_string(), |(_, v)| v),
-                "cpu_id": cpu_identity(),
+                "cpu": cpuinfo_field(&cpuinfo, "model name").unwrap_or_else(|| "unknown".into()),
+                "cpu_id": cpu_identity(&cpuinfo),
                 "logical_cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
                 "threads_all": all,
                 "os": std::env::consts::OS,

@@ -1061,7 +1061,7 @@ mod tests {
                 (u, v) = (1.0 - u, 1.0 - v);
             }
             let p = tri[0] + (tri[1] - tri[0]) * u + (tri[2] - tri[0]) * v;
-            let pad = 1e-9 * 1e6;
+            let pad = BOX_PAD * 1e6;
             assert!(
                 boxes
                     .iter()

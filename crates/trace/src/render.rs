@@ -337,9 +337,9 @@ pub fn permute(i: u32, len: u32, pattern: u32) -> u32 {
     Permutation::new(len).apply(i, pattern)
 }
 
-/// [`permute`] for one `len`, with its mask computed once. When `len` is a power of two
-/// (`mask == len - 1`) the final `mod len` is the mask itself (the same number:
-/// `x mod 2^k = x & (2^k - 1)`), not a 64-bit division.
+/// [`permute`] for one `len`, with its mask and reciprocal computed once: the final
+/// `mod len` is [`Self::offset`], without an integer division (and, in
+/// [`Self::apply_pow2`], the mask itself: `x mod 2^k = x & (2^k - 1)`).
 #[derive(Clone, Copy, Debug)]
 struct Permutation {
     len: u32,
@@ -385,13 +385,24 @@ impl Permutation {
         permutation_hash(i, self.mask, pattern).wrapping_add(pattern) & self.mask
     }
 
-    /// [`Self::apply`] of every lane of `v` (each `< len`), without a branch per lane: the
-    /// walk steps every lane still at or above `len` (a lane below `len` has stopped, as in
-    /// `apply`) until none is; each step is one vectorised pass over the lanes. The final
-    /// `(i + p) mod len` is `(i + (p mod len)) mod len` (the same number), one subtraction of
-    /// `len` at most since both terms are below `len`, in wrapping 32-bit arithmetic (a sum
-    /// that wraps is above `len`, and `t - len` wraps back to it).
-    /// Lane `j` is permuted with pattern `p[j]`.
+    /// The walk's last step, `(i + p) mod len` for `i < len`: `(i + (p mod len)) mod len`
+    /// (the same number), one subtraction of `len` at most since both terms are below `len`,
+    /// in wrapping 32-bit arithmetic (a sum that wraps is above `len`, and `t - len` wraps
+    /// back to it). Branch-free, so that a loop over lanes vectorises.
+    #[inline(always)]
+    fn offset(&self, i: u32, p: u32) -> u32 {
+        let t = i.wrapping_add(self.modulo(p));
+        if t < i || t >= self.len {
+            t.wrapping_sub(self.len)
+        } else {
+            t
+        }
+    }
+
+    /// [`Self::apply`] of every lane of `v` (each `< len`), lane `j` with pattern `p[j]`,
+    /// without a branch per lane: the walk steps every lane still at or above `len` (a lane
+    /// below `len` has stopped, as in `apply`) until none is; each step is one vectorised
+    /// pass over the lanes.
     #[inline(always)]
     fn apply_batch(&self, v: &mut [u32; CMJ_BATCH], p: &[u32; CMJ_BATCH]) {
         let (len, w) = (self.len, self.mask);
@@ -405,12 +416,7 @@ impl Permutation {
             }
         }
         for (i, &p) in v.iter_mut().zip(p) {
-            let t = i.wrapping_add(self.modulo(p));
-            *i = if t < *i || t >= len {
-                t.wrapping_sub(len)
-            } else {
-                t
-            };
+            *i = self.offset(*i, p);
         }
     }
 
@@ -423,12 +429,7 @@ impl Permutation {
                 break;
             }
         }
-        let sum = i as u64 + p as u64;
-        if w == len - 1 {
-            (sum & w as u64) as u32
-        } else {
-            (sum % len as u64) as u32
-        }
+        self.offset(i, p)
     }
 }
 
