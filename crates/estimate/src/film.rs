@@ -5,8 +5,9 @@
 //! sums and sums of squares of each landing class (direct, ghost, unreflected), the number
 //! of samples (blocked and missed ones included: they carry zero radiance but count), the
 //! number of reflected samples and the sum of their world directions. [`render`] renders
-//! every tile into a film of its own (rayon, one random stream per tile) and merges the
-//! tiles in tile order, so the result does not depend on the number of threads.
+//! every tile straight into its own pixels of the film (rayon, one random stream per tile;
+//! no two tiles share a pixel, and each pixel gets its samples in one fixed order), so the
+//! result does not depend on the number of threads.
 //! [`Film::resolve`] turns the sums into linear `f32` layers ([`RenderedImage`]).
 
 use katoptra_optics::Rig;
@@ -321,14 +322,14 @@ impl RenderedImage {
     }
 }
 
-/// Tiles rendered between two merges: bounds the memory held by finished tiles to
-/// `MERGE_BATCH_TILES * TILE_SIZE^2` pixels while keeping every thread busy.
-const MERGE_BATCH_TILES: usize = 256;
-
-/// Renders `settings.window` of the rig's sensor (which must lie on it): each tile into a
-/// film of its own, in parallel on the current rayon pool, merged in tile order. `on_tile(samples)` is called
-/// from the worker threads after each tile with its sample count (for progress bars).
-/// The film is identical for any number of threads.
+/// Renders `settings.window` of the rig's sensor (which must lie on it), the tiles in
+/// parallel on the current rayon pool, each straight into its own pixels of the film (no
+/// tile films to allocate and merge: at low sample counts those were most of the cost of a
+/// pixel, docs/performance.md, "How the cost grows"). `on_tile(samples)` is called from the
+/// worker threads after each tile with its sample count (for progress bars). The film is
+/// identical for any number of threads, and to merging per-tile films in tile order (each
+/// pixel's sums start at `+0.0` either way, and `0.0 + x == x` bit for bit for every sum
+/// that starts at `+0.0`).
 pub fn render(
     rig: &Rig,
     world: &World,
@@ -337,20 +338,64 @@ pub fn render(
 ) -> Film {
     let mut film = Film::new(settings.window);
     let all_tiles = tiles(&rig.camera.sensor, &settings.window);
-    for batch in all_tiles.chunks(MERGE_BATCH_TILES) {
-        let rendered: Vec<Film> = batch
-            .par_iter()
-            .map(|tile| {
-                let film = render_tile_film(rig, world, settings, tile);
-                on_tile(tile.pixels.pixel_count() * settings.spp.max(1) as u64);
-                film
-            })
-            .collect();
-        for tile_film in &rendered {
-            film.merge(tile_film);
-        }
-    }
+    let mut views = tile_rows(&mut film.pixels, &settings.window, &all_tiles);
+    views.par_iter_mut().for_each(|(tile, rows)| {
+        let (x0, y0) = (tile.pixels.x0, tile.pixels.y0);
+        render_tile(rig, world, settings, tile, |x, y, sample| {
+            rows[(y - y0) as usize][(x - x0) as usize].add(sample)
+        });
+        on_tile(tile.pixels.pixel_count() * settings.spp.max(1) as u64);
+    });
     film
+}
+
+/// Each tile with its rows of `pixels` (a row-major film over `window`), as disjoint
+/// mutable slices. `tiles` are [`tiles`]'s: row-major, the tiles of one band sharing their
+/// rows and together covering the window's columns in order. Panics when they do not (a
+/// broken invariant of `tiles`).
+fn tile_rows<'a>(
+    pixels: &'a mut [PixelSums],
+    window: &PixelWindow,
+    tiles: &'a [Tile],
+) -> Vec<(&'a Tile, Vec<&'a mut [PixelSums]>)> {
+    let mut views: Vec<(&Tile, Vec<&mut [PixelSums]>)> = tiles
+        .iter()
+        .map(|t| (t, Vec::with_capacity(t.pixels.height as usize)))
+        .collect();
+    let mut rows = pixels.chunks_mut(window.width.max(1) as usize);
+    let mut next_y = window.y0;
+    let mut first = 0;
+    while first < views.len() {
+        let band = views[first].0.pixels;
+        assert_eq!(band.y0, next_y, "tiles out of row order at {band:?}");
+        let end = first
+            + views[first..]
+                .iter()
+                .take_while(|(t, _)| t.pixels.y0 == band.y0)
+                .count();
+        for _ in 0..band.height {
+            let mut row = rows.next().expect("a tile row inside the window");
+            let mut next_x = window.x0;
+            for (tile, view) in &mut views[first..end] {
+                let t = tile.pixels;
+                assert!(
+                    t.x0 == next_x && t.height == band.height,
+                    "tiles out of column order at {t:?}"
+                );
+                let (piece, rest) = std::mem::take(&mut row).split_at_mut(t.width as usize);
+                view.push(piece);
+                row = rest;
+                next_x += t.width;
+            }
+            assert!(
+                row.is_empty(),
+                "the tiles of {band:?} leave pixels uncovered"
+            );
+        }
+        next_y += band.height;
+        first = end;
+    }
+    views
 }
 
 /// Renders one tile into its own film.

@@ -5,7 +5,7 @@
 //! - [`footprint`]: the world directions one sensor point sees per class: ray fractions and
 //!   quantiles of azimuth offset and elevation.
 //! - [`film`]: render samples -> per-pixel sums per class (and AOVs) over tiles rendered in
-//!   parallel and merged in tile order -> linear image layers.
+//!   parallel, each straight into its own pixels of the film -> linear image layers.
 //!
 //! Estimators keep each class apart and never produce NaN: an empty class is `None`.
 

@@ -59,3 +59,53 @@ fn a_crop_is_the_same_pixels_as_the_full_render() {
         }
     }
 }
+
+/// `film::render` writes each tile straight into its pixels of the film; the film must be
+/// bit for bit the one of rendering every tile into a film of its own and merging those in
+/// tile order (the earlier way, and the definition). Windows that start and end inside
+/// tiles, and the whole sensor with its partial last tiles.
+#[test]
+fn the_film_is_its_tiles_rendered_apart_and_merged() {
+    use katoptra_estimate::film::{Film, render, render_tile_film};
+    use katoptra_trace::render::{RenderSettings, tiles};
+    let scene = preview_scene("lin-bajcsy-2001-fig3.json", &[], 72, 46);
+    let sensor = scene.rig.camera.sensor;
+    let windows = [
+        PixelWindow::full(&sensor),
+        PixelWindow {
+            x0: 13,
+            y0: 9,
+            width: 30,
+            height: 21,
+        },
+        PixelWindow {
+            x0: 17,
+            y0: 31,
+            width: 1,
+            height: 15,
+        },
+    ];
+    for window in windows {
+        let settings = RenderSettings {
+            spp: 5,
+            seed: 7,
+            window,
+        };
+        let film = render(&scene.rig, &scene.world, &settings, &|_| {});
+        let mut merged = Film::new(window);
+        for tile in tiles(&sensor, &window) {
+            merged.merge(&render_tile_film(
+                &scene.rig,
+                &scene.world,
+                &settings,
+                &tile,
+            ));
+        }
+        assert_eq!(film.samples(), window.pixel_count() * 5, "{window:?}");
+        // `Debug` prints every f64 exactly (and `-0.0` apart from `0.0`).
+        assert!(
+            format!("{film:?}") == format!("{merged:?}"),
+            "the film over {window:?} is not its tiles merged"
+        );
+    }
+}
