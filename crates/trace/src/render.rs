@@ -600,6 +600,13 @@ impl Cmj {
         x: &mut [f64; CMJ_BATCH],
         y: &mut [f64; CMJ_BATCH],
     ) {
+        // Beyond `n_samples` a cycle walk of a count that is not a power of two might
+        // never end (a cycle of the hash lying wholly at or above `len`).
+        debug_assert!(
+            s.iter().all(|&s| s < self.all.len),
+            "samples {s:?} of a {}-sample pattern",
+            self.all.len
+        );
         let pow2 = self.pow2();
         let draw = Draw { s, patterns, x, y };
         #[cfg(target_arch = "x86_64")]
@@ -691,6 +698,11 @@ impl Cmj {
     /// Sample `s < n_samples` of pattern `pattern`.
     #[inline]
     pub fn sample(&self, s: u32, pattern: u32) -> Vec2 {
+        debug_assert!(
+            s < self.all.len,
+            "sample {s} of a {}-sample pattern",
+            self.all.len
+        );
         let [p_all, p_x, p_y, p_jx, p_jy] = stream_seeds(pattern);
         let s = self.all.apply(s, p_all);
         let (column, row) = match self.m_shift {
@@ -950,6 +962,25 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A sample index beyond the pattern's count is a caller's bug (its cycle walk might
+    /// not end): debug builds, the tests' profile, stop it at once.
+    #[cfg(debug_assertions)]
+    #[test]
+    #[should_panic(expected = "sample 36 of a 36-sample pattern")]
+    fn a_sample_beyond_the_count_is_caught() {
+        Cmj::new(36).sample(36, 7);
+    }
+
+    #[cfg(debug_assertions)]
+    #[test]
+    #[should_panic(expected = "of a 24-sample pattern")]
+    fn a_lane_beyond_the_count_is_caught() {
+        let (mut x, mut y) = ([0.0; CMJ_BATCH], [0.0; CMJ_BATCH]);
+        let mut s = [0; CMJ_BATCH];
+        s[5] = 24;
+        Cmj::new(24).sample_lanes(&s, &[1; CMJ_BATCH], &mut x, &mut y);
     }
 
     /// `Permutation::modulo` is `p mod len` for lengths and patterns at the ends of `u32`.
