@@ -180,7 +180,7 @@ fn pool(threads: usize) -> Result<rayon::ThreadPool, Failure> {
 /// The fields of the first processor's block of `/proc/cpuinfo` (proc(5)), by name.
 type CpuInfo = Vec<(String, String)>;
 
-/// `/proc/cpuinfo`'s first processor block (empty where there is none).
+/// Reads [`CpuInfo`] (empty where there is no `/proc/cpuinfo`).
 fn cpuinfo_fields() -> CpuInfo {
     let text = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
     text.lines()

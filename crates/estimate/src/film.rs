@@ -338,8 +338,8 @@ pub fn render(
 ) -> Film {
     let mut film = Film::new(settings.window);
     let all_tiles = tiles(&rig.camera.sensor, &settings.window);
-    let mut views = tile_rows(&mut film.pixels, &settings.window, &all_tiles);
-    views.par_iter_mut().for_each(|(tile, rows)| {
+    let views = tile_rows(&mut film.pixels, &settings.window, &all_tiles);
+    views.into_par_iter().for_each(|(tile, mut rows)| {
         let (x0, y0) = (tile.pixels.x0, tile.pixels.y0);
         render_tile(rig, world, settings, tile, |x, y, sample| {
             rows[(y - y0) as usize][(x - x0) as usize].add(sample)

@@ -528,6 +528,13 @@ struct Draw<'a> {
     y: &'a mut [f64; CMJ_BATCH],
 }
 
+/// The lanes of [`Cmj::sample_batch`]'s samples `s0 .. s0 + count` (`1 <= count`), the
+/// lanes past `count` repeating the last sample.
+fn batch_lanes(s0: u32, count: usize) -> [u32; CMJ_BATCH] {
+    let last = s0 + (count as u32 - 1);
+    std::array::from_fn(|j| s0.saturating_add(j as u32).min(last))
+}
+
 /// Lanes per [`Cmj::sample_lanes`] call (and samples per [`Cmj::sample_batch`] call).
 pub const CMJ_BATCH: usize = 16;
 // `render_tile` hands each batch of patterns to `trace_render_batch` whole.
@@ -580,9 +587,7 @@ impl Cmj {
         if count == 0 {
             return;
         }
-        let last = s0 + (count as u32 - 1);
-        let s = std::array::from_fn(|j| s0.saturating_add(j as u32).min(last));
-        self.sample_lanes(&s, &[pattern; CMJ_BATCH], x, y);
+        self.sample_lanes(&batch_lanes(s0, count), &[pattern; CMJ_BATCH], x, y);
     }
 
     /// Lane `j`: sample `s[j] < n_samples` of pattern `patterns[j]`, into `x[j]` and `y[j]`:
@@ -895,9 +900,7 @@ mod tests {
                 for s0 in (0..n_samples).step_by(CMJ_BATCH) {
                     let count = ((n_samples - s0) as usize).min(CMJ_BATCH);
                     cmj.sample_batch(s0, count, pattern, &mut x, &mut y);
-                    let last = s0 + (count as u32 - 1);
-                    let lanes: [u32; CMJ_BATCH] =
-                        std::array::from_fn(|j| (s0 + j as u32).min(last));
+                    let lanes = batch_lanes(s0, count);
                     let draw = Draw {
                         s: &lanes,
                         patterns: &[pattern; CMJ_BATCH],
