@@ -589,6 +589,38 @@ pub struct SpotTrace {
     pub hits: Vec<SpotHit>,
 }
 
+/// The chunks' hits one after the other, in chunk order, copied by all threads: an indexed
+/// parallel collect over the output's positions, so its pages are written in parallel too.
+/// Copied in one thread, the million hits of the bench's spot (31 MB) took 6 to 22 ms, a
+/// serial part of 6 % to 20 % of a two-thread trace (docs/performance.md, spot). Position
+/// `i` is in the last chunk that starts at or before it (the empty chunks before it start at
+/// the same place); rayon gives each job a contiguous range of positions, so the job keeps
+/// its current chunk and searches only when it leaves it.
+fn concat_in_order(chunks: &[(FateCounts, Vec<SpotHit>)]) -> Vec<SpotHit> {
+    let starts: Vec<usize> = chunks
+        .iter()
+        .scan(0, |next, (_, h)| {
+            let start = *next;
+            *next += h.len();
+            Some(start)
+        })
+        .collect();
+    let total = chunks.iter().map(|(_, h)| h.len()).sum();
+    (0..total)
+        .into_par_iter()
+        .with_min_len(CHUNK_RAYS as usize)
+        .map_init(
+            || 0usize,
+            |k, i| {
+                if i < starts[*k] || i >= starts[*k] + chunks[*k].1.len() {
+                    *k = starts.partition_point(|&s| s <= i) - 1;
+                }
+                chunks[*k].1[i - starts[*k]]
+            },
+        )
+        .collect()
+}
+
 /// Traces `rays` rays from `point` (system frame), importance-sampled over the directions
 /// that can reach the camera. Deterministic for a seed, whatever the thread count.
 pub fn trace_spot(rig: &Rig, point: &Vec3, rays: u64, seed: u64) -> SpotTrace {
@@ -656,11 +688,10 @@ pub fn trace_spot_in(rig: &Rig, region: &ImportanceRegion, rays: u64, seed: u64)
         )
         .collect();
     let mut counts = FateCounts::default();
-    let mut hits = Vec::with_capacity(chunks.iter().map(|c| c.1.len()).sum());
-    for (c, h) in chunks {
-        counts.merge(&c);
-        hits.extend(h);
+    for (c, _) in &chunks {
+        counts.merge(c);
     }
+    let hits = concat_in_order(&chunks);
     SpotTrace {
         point_system: point,
         rays_traced: rays,
@@ -669,5 +700,58 @@ pub fn trace_spot_in(rig: &Rig, region: &ImportanceRegion, rays: u64, seed: u64)
         region_leaves: region.leaves.len(),
         counts,
         hits,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `concat_in_order` is the serial concatenation, whatever the chunk lengths (empty
+    /// chunks first, between and last; chunks longer and shorter than a job) and threads.
+    #[test]
+    fn hits_are_concatenated_in_chunk_order() {
+        let lengths = [
+            0,
+            3,
+            0,
+            0,
+            2 * CHUNK_RAYS as usize + 5,
+            1,
+            0,
+            CHUNK_RAYS as usize,
+            7,
+            0,
+        ];
+        let mut next = 0.0;
+        let chunks: Vec<(FateCounts, Vec<SpotHit>)> = lengths
+            .iter()
+            .map(|&n| {
+                let hits = (0..n)
+                    .map(|j| {
+                        next += 1.0;
+                        SpotHit {
+                            pixel: Vec2::new(next, j as f64),
+                            weight: 1.0,
+                            class: PathClass::Direct,
+                        }
+                    })
+                    .collect();
+                (FateCounts::default(), hits)
+            })
+            .collect();
+        let serial: Vec<SpotHit> = chunks.iter().flat_map(|(_, h)| h.iter().copied()).collect();
+        assert_eq!(serial.len(), lengths.iter().sum::<usize>());
+        for threads in 1..=3 {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            assert!(
+                pool.install(|| concat_in_order(&chunks)) == serial,
+                "{threads} threads"
+            );
+        }
+        assert!(concat_in_order(&[]).is_empty());
     }
 }
