@@ -56,7 +56,12 @@ fn mesh_target_passes_its_seeds_and_the_crashes_it_found() {
 
 #[test]
 fn overrides_target_passes_its_seeds() {
-    for path in files(&root().join("fuzz/seeds/overrides"), None) {
+    // The hand-written seeds and the schema's (`katoptra_scene::fuzz_override_seeds`).
+    let seeds = files(&root().join("fuzz/seeds/overrides"), None);
+    for path in seeds
+        .into_iter()
+        .chain(files(&root().join("fuzz/seeds/overrides-schema"), None))
+    {
         common::overrides(&std::fs::read(&path).unwrap());
     }
 }

@@ -1,4 +1,4 @@
-//! The libFuzzer dictionaries of the fuzz targets (`fuzz/dicts/`, docs/reliability.md,
+//! The libFuzzer dictionaries and schema seeds of the fuzz targets (`fuzz/dicts/`, docs/reliability.md,
 //! "Fuzzing"), generated from the scene format's JSON Schema so that a key or enum value added
 //! to the format reaches the fuzzers. libFuzzer splices these tokens into its mutations, so
 //! inputs keep the structure the parser expects and reach validation sooner.
@@ -7,6 +7,10 @@
 //!   tokens, and the dotted `--set` paths (as `path=`);
 //! - `overrides.dict`: the dotted paths (as `path=`), the enum values and value tokens;
 //! - `mesh.dict`: OBJ and ASCII STL keywords.
+//!
+//! A second walk of the schema gives the `overrides` target's schema seeds
+//! (`fuzz/seeds/overrides-schema/`, [`fuzz_override_seeds`]): one input per `--set` path and
+//! kind of value (each enum value, each bound and the double across it, ...).
 //!
 //! `crates/scene/tests/docs.rs` compares the files with this output;
 //! `KATOPTRA_BLESS=1 cargo test -p katoptra-scene` rewrites them.
@@ -177,4 +181,196 @@ pub fn fuzz_dictionaries() -> Vec<(&'static str, String)> {
         ("overrides.dict", overrides),
         ("mesh.dict", mesh),
     ]
+}
+
+/// One value per kind of case the schema allows at a `--set` path, as override text: each
+/// enum or `const` value; for a number its bounds and the nearest double on the other side
+/// of each (`minimum` 0.5 gives `0.5` and `0.49999999999999994`), its default, or `0` and
+/// `-1` when unbounded; for an integer its bounds and one past each; both booleans; `x` for
+/// a free string; `[]` and an array of the smallest allowed length; `{}` for an object and,
+/// for each variant of a tagged `oneOf`, an object holding only the tag
+/// (`{"type":"checker"}`); and `null` (removes the field) everywhere.
+#[derive(Default)]
+struct Probes<'a> {
+    by_path: std::collections::BTreeMap<String, BTreeSet<String>>,
+    depth: HashSet<(&'a str, String)>,
+}
+
+/// A double as JSON text (serde_json's shortest round-trip form: `5e-324`, `2.0`).
+fn number(x: f64) -> String {
+    Value::from(x).to_string()
+}
+
+impl<'a> Probes<'a> {
+    fn add(&mut self, path: &str, value: String) {
+        self.by_path
+            .entry(path.to_string())
+            .or_default()
+            .insert(value);
+    }
+
+    fn walk(&mut self, defs: &'a Map<String, Value>, node: &'a Value, path: &str, level: usize) {
+        let Value::Object(node) = node else { return };
+        if let Some(default) = node.get("default")
+            && !default.is_object()
+        {
+            self.add(path, default.to_string());
+        }
+        if let Some(name) = node
+            .get("$ref")
+            .and_then(Value::as_str)
+            .and_then(|r| r.rsplit('/').next())
+            && level < MAX_REF_DEPTH
+            && self.depth.insert((name, path.to_string()))
+            && let Some(def) = defs.get(name)
+        {
+            self.walk(defs, def, path, level + 1);
+        }
+        let words = node
+            .get("enum")
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+            .chain(node.get("const"))
+            .filter_map(Value::as_str);
+        let mut is_word = false;
+        for word in words {
+            self.add(path, word.to_string());
+            is_word = true;
+        }
+        for tag in ["oneOf", "anyOf", "allOf"] {
+            for sub in node
+                .get(tag)
+                .and_then(Value::as_array)
+                .into_iter()
+                .flatten()
+            {
+                // A tagged variant: an object whose one `const` property names it.
+                if let Some(props) = sub.get("properties").and_then(Value::as_object) {
+                    for (key, prop) in props {
+                        if let Some(Value::String(c)) = prop.get("const") {
+                            self.add(path, serde_json::json!({ key: c }).to_string());
+                        }
+                    }
+                }
+                self.walk(defs, sub, path, level);
+            }
+        }
+        let types: Vec<&str> = match node.get("type") {
+            Some(Value::String(t)) => vec![t.as_str()],
+            Some(Value::Array(ts)) => ts.iter().filter_map(Value::as_str).collect(),
+            _ => Vec::new(),
+        };
+        let bound = |key: &str| node.get(key).and_then(Value::as_f64);
+        for t in types {
+            match t {
+                "number" => {
+                    let bounds = [
+                        ("minimum", -1.0),
+                        ("exclusiveMinimum", 1.0),
+                        ("maximum", 1.0),
+                        ("exclusiveMaximum", -1.0),
+                    ];
+                    let mut bounded = false;
+                    for (key, inward) in bounds {
+                        if let Some(b) = bound(key) {
+                            bounded = true;
+                            self.add(path, number(b));
+                            // The nearest double across the bound: outside for the
+                            // inclusive bounds, inside for the exclusive ones.
+                            let across = if inward > 0.0 {
+                                b.next_up()
+                            } else {
+                                b.next_down()
+                            };
+                            self.add(path, number(across));
+                        }
+                    }
+                    if !bounded {
+                        self.add(path, "0".into());
+                        self.add(path, "-1".into());
+                    }
+                }
+                "integer" => {
+                    let mut bounded = false;
+                    for (key, step) in [("minimum", -1i128), ("maximum", 1)] {
+                        if let Some(b) = node.get(key).and_then(Value::as_i64) {
+                            bounded = true;
+                            self.add(path, b.to_string());
+                            self.add(path, (i128::from(b) + step).to_string());
+                        }
+                    }
+                    if !bounded {
+                        self.add(path, "0".into());
+                        self.add(path, "-1".into());
+                    }
+                }
+                "boolean" => {
+                    self.add(path, "true".into());
+                    self.add(path, "false".into());
+                }
+                "string" if !is_word => self.add(path, "x".into()),
+                "array" => {
+                    self.add(path, "[]".into());
+                    if let Some(n) = node.get("minItems").and_then(Value::as_u64)
+                        && n > 0
+                    {
+                        let items = vec!["1"; usize::try_from(n).unwrap_or(1).min(8)];
+                        self.add(path, format!("[{}]", items.join(",")));
+                    }
+                    if let Some(items) = node.get("items") {
+                        self.walk(defs, items, &format!("{path}[0]"), level);
+                    }
+                }
+                "object" => self.add(path, "{}".into()),
+                _ => {}
+            }
+        }
+        if let Some(Value::Object(props)) = node.get("properties") {
+            for (key, sub) in props {
+                let p = if path.is_empty() {
+                    key.clone()
+                } else {
+                    format!("{path}.{key}")
+                };
+                self.add(&p, "null".into());
+                self.walk(defs, sub, &p, level);
+            }
+        }
+    }
+}
+
+/// The `overrides` fuzz target's schema seeds (`fuzz/seeds/overrides-schema/`), as (file
+/// name, contents): one file per `--set` path and value of [`Probes`], holding the one line
+/// `path=value`, so that every field, enum value and bound of the scene format is an input of
+/// its own from the first minute (round 23 found a mesh mirror's `normals` values only after
+/// 80 minutes, docs/reliability.md#results). A path into an array names its first element
+/// (`world.objects[0].shape`). File names are the path with `[`, `]` as `_`, a dash and the
+/// value's index among the path's values.
+pub fn fuzz_override_seeds() -> Vec<(String, String)> {
+    let root = schema_value();
+    let empty = Map::new();
+    let defs = ["$defs", "definitions"]
+        .iter()
+        .find_map(|k| root.get(*k).and_then(Value::as_object))
+        .unwrap_or(&empty);
+    let mut probes = Probes::default();
+    probes.walk(defs, root, "", 0);
+    let mut out = Vec::new();
+    for (path, values) in probes.by_path.iter().filter(|(p, _)| !p.is_empty()) {
+        let stem: String = path
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '.' || c == '_' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        for (i, value) in values.iter().enumerate() {
+            out.push((format!("{stem}-{i}"), format!("{path}={value}\n")));
+        }
+    }
+    out
 }

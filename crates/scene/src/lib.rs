@@ -22,7 +22,7 @@ mod parse;
 mod schema;
 pub mod spec;
 
-pub use dicts::fuzz_dictionaries;
+pub use dicts::{fuzz_dictionaries, fuzz_override_seeds};
 pub use docs::{scene_format_markdown, write_scene_format_doc};
 pub use error::{SceneError, SceneErrors};
 pub use mesh_io::{MeshFormat, parse_mesh};

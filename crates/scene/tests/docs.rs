@@ -87,3 +87,64 @@ fn fuzz_dictionaries_are_current() {
         "fuzz/dicts/{stale:?} are stale; regenerate them with `KATOPTRA_BLESS=1 cargo test -p katoptra-scene`"
     );
 }
+
+/// The `overrides` fuzz target's schema seeds (fuzz/seeds/overrides-schema/,
+/// docs/reliability.md#fuzzing) are generated from the schema, one file per `--set` path and
+/// value; the folder must hold exactly the generator's files. Regenerate with
+/// `KATOPTRA_BLESS=1 cargo test -p katoptra-scene`.
+#[test]
+fn fuzz_override_seeds_are_current() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/overrides-schema");
+    let seeds = katoptra_scene::fuzz_override_seeds();
+    // The walk reaches nested enum values, both sides of exclusive and inclusive bounds,
+    // integer limits, array elements and tagged variants.
+    for line in [
+        "mirror.mesh.normals=flat\n",
+        "mirror.k=2.0\n",
+        "mirror.k=2.0000000000000004\n",
+        "camera.stop.f_number=0.49999999999999994\n",
+        "camera.sensor.width_px=65536\n",
+        "world.objects[0].shape=plane\n",
+        "world.environment={\"type\":\"checker\"}\n",
+        "world.objects[0].pattern.colors[0]=[1,1,1]\n",
+        "mirror.pose=null\n",
+    ] {
+        assert!(
+            seeds.iter().any(|(_, text)| text == line),
+            "no seed {line:?}"
+        );
+    }
+    let names: std::collections::BTreeSet<&str> = seeds.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names.len(), seeds.len(), "two seeds share a file name");
+    if std::env::var_os("KATOPTRA_BLESS").is_some_and(|v| v == "1") {
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).unwrap();
+        }
+        std::fs::create_dir_all(&dir).unwrap();
+        for (name, contents) in &seeds {
+            std::fs::write(dir.join(name), contents).unwrap();
+        }
+        return;
+    }
+    let mut on_disk: Vec<(String, String)> = std::fs::read_dir(&dir)
+        .map(|entries| {
+            entries
+                .map(|e| {
+                    let e = e.unwrap();
+                    let text = std::fs::read_to_string(e.path()).unwrap_or_default();
+                    (e.file_name().to_string_lossy().into_owned(), text)
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    on_disk.sort();
+    let mut expected = seeds.clone();
+    expected.sort();
+    assert!(
+        on_disk == expected,
+        "fuzz/seeds/overrides-schema/ is stale ({} files, {} expected); regenerate it with \
+         `KATOPTRA_BLESS=1 cargo test -p katoptra-scene`",
+        on_disk.len(),
+        expected.len()
+    );
+}
