@@ -1,7 +1,7 @@
 //! The fuzz targets' bodies (`fuzz/fuzz_targets/common.rs`, docs/reliability.md#fuzzing) on
 //! the committed inputs: the seed inputs of each target, the inputs of the crashes the
 //! fuzzers found, and every target's committed corpus (`fuzz/corpus.tar.xz`, unpacked in
-//! memory: about 8,100 inputs in a few seconds). The fuzz crate is outside the workspace; including its bodies here makes
+//! memory: about 9,800 inputs in a few seconds). The fuzz crate is outside the workspace; including its bodies here makes
 //! `cargo test` compile them against the current API and run the same checks the fuzzers
 //! run (every outcome a scene that reloads and traces, or an error with messages; nothing
 //! panics).
