@@ -18,6 +18,7 @@
 use crate::schema::schema_value;
 use serde_json::{Map, Value};
 use std::collections::{BTreeSet, HashSet};
+use std::sync::OnceLock;
 
 /// How deep a path may grow through `$ref`s (the format nests 4 levels; recursive
 /// definitions would otherwise never end).
@@ -130,14 +131,21 @@ fn section<'t>(out: &mut String, name: &str, tokens: impl IntoIterator<Item = &'
     }
 }
 
-/// The three dictionaries as (file name in `fuzz/dicts/`, contents).
-pub fn fuzz_dictionaries() -> Vec<(&'static str, String)> {
+/// The scene format's JSON Schema and its definitions (`$defs`, or draft 7's `definitions`),
+/// which its `$ref`s name.
+fn schema_and_defs() -> (&'static Value, &'static Map<String, Value>) {
+    static EMPTY: OnceLock<Map<String, Value>> = OnceLock::new();
     let root = schema_value();
-    let empty = Map::new();
     let defs = ["$defs", "definitions"]
         .iter()
         .find_map(|k| root.get(*k).and_then(Value::as_object))
-        .unwrap_or(&empty);
+        .unwrap_or_else(|| EMPTY.get_or_init(Map::new));
+    (root, defs)
+}
+
+/// The three dictionaries as (file name in `fuzz/dicts/`, contents).
+pub fn fuzz_dictionaries() -> Vec<(&'static str, String)> {
+    let (root, defs) = schema_and_defs();
     let mut words = Words::default();
     words.walk(defs, root, &[]);
     let quoted_keys: Vec<String> = words.keys.iter().map(|k| format!("\"{k}\":")).collect();
@@ -193,7 +201,8 @@ pub fn fuzz_dictionaries() -> Vec<(&'static str, String)> {
 #[derive(Default)]
 struct Probes<'a> {
     by_path: std::collections::BTreeMap<String, BTreeSet<String>>,
-    depth: HashSet<(&'a str, String)>,
+    /// (definition, path) pairs already expanded.
+    seen: HashSet<(&'a str, String)>,
 }
 
 /// A double as JSON text (serde_json's shortest round-trip form: `5e-324`, `2.0`).
@@ -221,7 +230,7 @@ impl<'a> Probes<'a> {
             .and_then(Value::as_str)
             .and_then(|r| r.rsplit('/').next())
             && level < MAX_REF_DEPTH
-            && self.depth.insert((name, path.to_string()))
+            && self.seen.insert((name, path.to_string()))
             && let Some(def) = defs.get(name)
         {
             self.walk(defs, def, path, level + 1);
@@ -348,12 +357,7 @@ impl<'a> Probes<'a> {
 /// (`world.objects[0].shape`). File names are the path with `[`, `]` as `_`, a dash and the
 /// value's index among the path's values.
 pub fn fuzz_override_seeds() -> Vec<(String, String)> {
-    let root = schema_value();
-    let empty = Map::new();
-    let defs = ["$defs", "definitions"]
-        .iter()
-        .find_map(|k| root.get(*k).and_then(Value::as_object))
-        .unwrap_or(&empty);
+    let (root, defs) = schema_and_defs();
     let mut probes = Probes::default();
     probes.walk(defs, root, "", 0);
     let mut out = Vec::new();
