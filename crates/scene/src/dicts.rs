@@ -55,6 +55,11 @@ const MESH_KEYWORDS: [&str; 23] = [
     " inf",
 ];
 
+/// The definition a node's `$ref` names (`#/$defs/MirrorSpec` -> `MirrorSpec`).
+fn ref_target(node: &Map<String, Value>) -> Option<&str> {
+    node.get("$ref")?.as_str()?.rsplit('/').next()
+}
+
 #[derive(Default)]
 struct Words<'a> {
     keys: BTreeSet<String>,
@@ -68,10 +73,7 @@ struct Words<'a> {
 impl<'a> Words<'a> {
     fn walk(&mut self, defs: &'a Map<String, Value>, node: &'a Value, path: &[&'a str]) {
         let Value::Object(node) = node else { return };
-        if let Some(name) = node
-            .get("$ref")
-            .and_then(Value::as_str)
-            .and_then(|r| r.rsplit('/').next())
+        if let Some(name) = ref_target(node)
             && path.len() < MAX_REF_DEPTH
             && self.seen.insert((name, path.to_vec()))
             && let Some(def) = defs.get(name)
@@ -225,10 +227,7 @@ impl<'a> Probes<'a> {
         {
             self.add(path, default.to_string());
         }
-        if let Some(name) = node
-            .get("$ref")
-            .and_then(Value::as_str)
-            .and_then(|r| r.rsplit('/').next())
+        if let Some(name) = ref_target(node)
             && level < MAX_REF_DEPTH
             && self.seen.insert((name, path.to_string()))
             && let Some(def) = defs.get(name)
@@ -273,45 +272,34 @@ impl<'a> Probes<'a> {
         let bound = |key: &str| node.get(key).and_then(Value::as_f64);
         for t in types {
             match t {
-                "number" => {
-                    let bounds = [
-                        ("minimum", -1.0),
-                        ("exclusiveMinimum", 1.0),
-                        ("maximum", 1.0),
-                        ("exclusiveMaximum", -1.0),
-                    ];
-                    let mut bounded = false;
-                    for (key, inward) in bounds {
-                        if let Some(b) = bound(key) {
-                            bounded = true;
-                            self.add(path, number(b));
-                            // The nearest double across the bound: outside for the
-                            // inclusive bounds, inside for the exclusive ones.
-                            let across = if inward > 0.0 {
-                                b.next_up()
-                            } else {
-                                b.next_down()
-                            };
-                            self.add(path, number(across));
+                "number" | "integer" => {
+                    // Each bound and the nearest value across it: outside for the inclusive
+                    // bounds, inside for the exclusive ones (integers: one past).
+                    let mut values = Vec::new();
+                    if t == "number" {
+                        let across = [
+                            ("minimum", f64::next_down as fn(f64) -> f64),
+                            ("exclusiveMinimum", f64::next_up),
+                            ("maximum", f64::next_up),
+                            ("exclusiveMaximum", f64::next_down),
+                        ];
+                        for (key, step) in across {
+                            if let Some(b) = bound(key) {
+                                values.extend([number(b), number(step(b))]);
+                            }
+                        }
+                    } else {
+                        for (key, step) in [("minimum", -1i128), ("maximum", 1)] {
+                            if let Some(b) = node.get(key).and_then(Value::as_i64) {
+                                values.extend([b.to_string(), (i128::from(b) + step).to_string()]);
+                            }
                         }
                     }
-                    if !bounded {
-                        self.add(path, "0".into());
-                        self.add(path, "-1".into());
+                    if values.is_empty() {
+                        values.extend(["0".into(), "-1".into()]);
                     }
-                }
-                "integer" => {
-                    let mut bounded = false;
-                    for (key, step) in [("minimum", -1i128), ("maximum", 1)] {
-                        if let Some(b) = node.get(key).and_then(Value::as_i64) {
-                            bounded = true;
-                            self.add(path, b.to_string());
-                            self.add(path, (i128::from(b) + step).to_string());
-                        }
-                    }
-                    if !bounded {
-                        self.add(path, "0".into());
-                        self.add(path, "-1".into());
+                    for v in values {
+                        self.add(path, v);
                     }
                 }
                 "boolean" => {
