@@ -127,7 +127,8 @@ fn replay(target: &str, min_inputs: usize, body: fn(&[u8])) {
 // 1,019; after round 18: 4,226, 3,622, 1,019; after round 19: 4,226, 3,958, 1,019; after
 // round 20: 4,238, 4,151, 1,019; after round 21: 4,238, 4,166, 1,056; after round 22:
 // 4,238, 4,196, 1,135; after round 23: 4,238, 4,224, 1,135; after round 24: 4,238, 4,396,
-// 1,135), so a minimisation that shrinks a corpus still passes.
+// 1,135; after rounds 25 and 26: 4,208, 4,496, 1,159), so a minimisation that shrinks a
+// corpus still passes.
 
 #[test]
 fn scene_target_passes_its_committed_corpus() {
