@@ -537,7 +537,7 @@ fn build_mirror(cx: &mut Ctx, m: &MirrorSpec) -> Option<(Mirror, f64)> {
                     let soup = s.tessellate(az, mer);
                     match MeshMirror::new(soup, normals, mesh_spec.flip_normals) {
                         Ok(mesh) => {
-                            mesh_warnings(cx, &mesh, "the tessellation");
+                            mesh_warnings(cx, &mesh, mesh_spec.flip_normals, "the tessellation");
                             Some(MirrorGeometry::Mesh {
                                 mesh: Box::new(mesh),
                                 reference: Some(s),
@@ -572,7 +572,7 @@ fn build_mirror(cx: &mut Ctx, m: &MirrorSpec) -> Option<(Mirror, f64)> {
                         }
                         Ok(soup) => match MeshMirror::new(soup, normals, mesh_spec.flip_normals) {
                             Ok(mesh) => {
-                                mesh_warnings(cx, &mesh, file);
+                                mesh_warnings(cx, &mesh, mesh_spec.flip_normals, file);
                                 Some(MirrorGeometry::Mesh {
                                     mesh: Box::new(mesh),
                                     reference: None,
@@ -631,7 +631,9 @@ fn nearest_z_of_shape(s: &MirrorShape, pose: &Isometry3<f64>) -> f64 {
     z_min
 }
 
-fn mesh_warnings(cx: &mut Ctx, mesh: &MeshMirror, what: &str) {
+/// `flipped`: the scene's `mirror.mesh.flip_normals`, so that the facing warning proposes the
+/// other value (the mesh's normals are already flipped when it is `true`).
+fn mesh_warnings(cx: &mut Ctx, mesh: &MeshMirror, flipped: bool, what: &str) {
     if mesh.degenerate_triangles > 0 {
         cx.warn(
             "mirror",
@@ -645,7 +647,8 @@ fn mesh_warnings(cx: &mut Ctx, mesh: &MeshMirror, what: &str) {
         cx.warn(
             "mirror",
             format!(
-                "{what}: the mesh's reflective side faces away from the camera; set mirror.mesh.flip_normals=true"
+                "{what}: the mesh's reflective side faces away from the camera; set mirror.mesh.flip_normals={}",
+                !flipped
             ),
         );
     }

@@ -105,6 +105,29 @@ fn flipped_and_degenerate_meshes_warn() {
     assert_eq!(fixed.warnings.len(), 1, "{:?}", fixed.warnings);
 }
 
+/// Flipping a mesh that already faces the camera warns too, and proposes undoing the flip
+/// (not flipping again, which the warning said before).
+#[test]
+fn flipping_a_correct_mesh_proposes_undoing_it() {
+    let flipped = load_value(
+        &base(),
+        &[
+            "mirror.representation=mesh",
+            "mirror.mesh.azimuth_segments=32",
+            "mirror.mesh.meridional_segments=8",
+            "mirror.mesh.flip_normals=true",
+        ],
+    )
+    .unwrap();
+    assert_eq!(
+        flipped.warnings,
+        vec![
+            "mirror: the tessellation: the mesh's reflective side faces away from the camera; set mirror.mesh.flip_normals=false"
+                .to_string()
+        ]
+    );
+}
+
 #[test]
 fn stl_mirror_loads_with_computed_normals() {
     let dir = tempfile::tempdir().unwrap();
