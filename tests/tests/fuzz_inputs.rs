@@ -122,7 +122,7 @@ fn replay(target: &str, min_inputs: usize, body: fn(&[u8])) {
 
 // The committed corpora replayed: what the fuzzers once passed stays passing without them.
 // Each minimum is below half of its corpus when it was set (2026-12-17, after round 12:
-// scene 3,659, overrides 2,905, mesh 1,019; after round 29: 4,208, 4,695, 1,214; every
+// scene 3,659, overrides 2,905, mesh 1,019; after round 30: 4,208, 4,629, 1,243; every
 // round's corpus in docs/reliability.md#results), so a minimisation that shrinks a corpus
 // still passes.
 
