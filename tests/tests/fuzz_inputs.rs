@@ -122,9 +122,8 @@ fn replay(target: &str, min_inputs: usize, body: fn(&[u8])) {
 
 // The committed corpora replayed: what the fuzzers once passed stays passing without them.
 // Each minimum is below half of its corpus when it was set (2026-12-17, after round 12:
-// scene 3,659, overrides 2,905, mesh 1,019; after round 30: 4,208, 4,629, 1,243; every
-// round's corpus in docs/reliability.md#results), so a minimisation that shrinks a corpus
-// still passes.
+// scene 3,659, overrides 2,905, mesh 1,019; every later round's corpus is in
+// docs/reliability.md#results), so a minimisation that shrinks a corpus still passes.
 
 #[test]
 fn scene_target_passes_its_committed_corpus() {
