@@ -317,3 +317,12 @@ fn duplicate_keys() {
         Err(e) => assert_snapshot!(e.to_string()),
     }
 }
+
+/// The `overrides` fuzz target's round 32 reached this message, which no test checked: a
+/// documented enum given a number in the file. Through `--set` the same text is a string.
+#[test]
+fn enum_given_a_value_that_is_not_a_string() {
+    let mut v = base();
+    put(&mut v, "/camera/stop/position", json!(5));
+    assert_snapshot!(errors_of(&v, &["camera.stop.position=5"]));
+}
