@@ -281,6 +281,8 @@ struct Node4 {
     child: [u32; 4],
     /// Bit `l` set where lane `l` holds a child.
     used: u32,
+    /// Bit `l` set where lane `l` holds a leaf.
+    leaves: u32,
 }
 
 /// The largest `f32` not above `x` (`x` finite or infinite): `x as f32` rounds to nearest.
@@ -301,6 +303,7 @@ impl Node4 {
         hi: [[0.0; 4]; 3],
         child: [0; 4],
         used: 0,
+        leaves: 0,
     };
 
     fn put(&mut self, b: &BinNode, child: u32) {
@@ -311,6 +314,9 @@ impl Node4 {
         }
         self.child[l] = child;
         self.used |= 1 << l;
+        if child & LEAF != 0 {
+            self.leaves |= 1 << l;
+        }
     }
 }
 
@@ -526,24 +532,42 @@ impl WideBvh {
         let mut node = 0_u32;
         loop {
             let n = &self.nodes[node as usize];
-            let (t_in, mut hits) = slab4::<FINITE, I>(isa, n, &o, &inv, best);
-            // Leaves now; internal children onto the stack, sorted among themselves so that
-            // the nearest is on top (entries beyond a best hit found meanwhile are dropped
-            // when popped).
+            let (t_in, hits) = slab4::<FINITE, I>(isa, n, &o, &inv, best);
+            // The leaves first, so that the internal children are judged against the best
+            // hit this node gives.
+            let mut leaves = hits & n.leaves;
+            while leaves != 0 {
+                let l = leaves.trailing_zeros() as usize;
+                leaves &= leaves - 1;
+                let key = n.child[l] & !LEAF;
+                if let Some(t) = tri_hit(&tris[key as usize], o_vec, d, best)
+                    && (t < best || found.is_some_and(|(_, k)| t == best && key < k))
+                {
+                    best = t;
+                    found = Some((t, key));
+                }
+            }
+            let mut inner = hits & !n.leaves;
+            // One internal child: straight down to it without the stack, if the pop below
+            // would take it (its rounded-down distance not beyond the best hit). The pop
+            // would take it next unless entries spilled past the stack come first; the order
+            // does not change the hit (of equal `t`, the smaller triangle index wins).
+            if inner.count_ones() == 1 {
+                let l = inner.trailing_zeros() as usize;
+                if key_t(stack_key(t_in[l], 0)) <= best {
+                    node = n.child[l];
+                    continue;
+                }
+                inner = 0;
+            }
+            // Otherwise onto the stack, sorted among themselves so that the nearest is on
+            // top (entries beyond a best hit found meanwhile are dropped when popped).
             let base = depth;
-            while hits != 0 {
-                let l = hits.trailing_zeros() as usize;
-                hits &= hits - 1;
+            while inner != 0 {
+                let l = inner.trailing_zeros() as usize;
+                inner &= inner - 1;
                 let c = n.child[l];
-                if c & LEAF != 0 {
-                    let key = c & !LEAF;
-                    if let Some(t) = tri_hit(&tris[key as usize], o_vec, d, best)
-                        && (t < best || found.is_some_and(|(_, k)| t == best && key < k))
-                    {
-                        best = t;
-                        found = Some((t, key));
-                    }
-                } else if depth < STACK {
+                if depth < STACK {
                     // Its node is read when the entry is popped: ask for it now (a hint,
                     // no value changes; `c` indexes `nodes`, as the tree's checks ensure).
                     isa.prefetch(&self.nodes[c as usize]);
