@@ -235,9 +235,13 @@ impl Camera {
         if d.z >= 0.0 || o.z <= 0.0 {
             return Err(CameraReject::Missed);
         }
-        let t = -o.z / d.z;
+        // One division for the crossing and both slopes, `t = o_z / (-d_z)` and
+        // `u = d_xy / (-d_z)` as products with its reciprocal (as the vectorised chain
+        // `crate::packet` does, bit for bit; docs/physics.md#camera, "Arithmetic").
+        let inv_neg_dz = 1.0 / -d.z;
+        let t = o.z * inv_neg_dz;
         let p = Vec2::new(o.x + t * d.x, o.y + t * d.y);
-        let u = Vec2::new(d.x, d.y) / -d.z;
+        let u = Vec2::new(d.x * inv_neg_dz, d.y * inv_neg_dz);
         let a = self.stop.radius_mm;
         let z_s = self.stop.z_mm;
         // Stops at or in front of the lens act before it.

@@ -28,9 +28,11 @@ impl ThinLens {
     /// centre parallel to it meets the back focal plane, `f u`. The image-space slope is
     /// therefore `u' = (f u - P) / f = u - P / f` (the paraxial refraction equation of a
     /// thin lens, Hecht, *Optics*, 5th ed., sec. 6.2, ray-transfer matrix of a thin lens).
+    ///
+    /// `P / f` as the product with `1 / f` (docs/physics.md#camera, "Arithmetic").
     #[inline]
     pub fn refract_slope(&self, p_lens: Vec2, u_object: Vec2) -> Vec2 {
-        u_object - p_lens / self.focal_length_mm
+        u_object - p_lens * (1.0 / self.focal_length_mm)
     }
 
     /// Inverse of [`Self::refract_slope`]: the object-space slope of the ray that leaves the

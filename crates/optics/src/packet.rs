@@ -210,6 +210,11 @@ pub struct ConeChain {
     // camera
     lens_z: f64,
     focal: f64,
+    /// `1 / focal`, `1 / pitch_x`, `1 / pitch_y`: the forward chain's products
+    /// (docs/physics.md#camera, "Arithmetic").
+    inv_focal: f64,
+    inv_pitch_x: f64,
+    inv_pitch_y: f64,
     lens_r2: f64,
     stop_a: f64,
     stop_a2: f64,
@@ -330,6 +335,9 @@ impl ConeChain {
             cos_b,
             lens_z: cam.lens_z_system,
             focal: cam.lens.focal_length_mm,
+            inv_focal: 1.0 / cam.lens.focal_length_mm,
+            inv_pitch_x: 1.0 / cam.sensor.pitch_x_mm,
+            inv_pitch_y: 1.0 / cam.sensor.pitch_y_mm,
             lens_r2: cam.lens.clear_radius_mm * cam.lens.clear_radius_mm,
             stop_a: cam.stop.radius_mm,
             stop_a2: cam.stop.radius_mm * cam.stop.radius_mm,
@@ -347,9 +355,17 @@ impl ConeChain {
 
     /// `Cone::intersect` with `t` in `(T_EPSILON, t_max)`, plus `Mirror::intersect`'s
     /// refinement test, for a packet. Undecided where a tolerance test of the general path
-    /// could go either way.
+    /// could go either way. `inv_dz` is `1 / d_z` (the faces' crossings are products with
+    /// it, as in `Cone::intersect`).
     #[inline(always)]
-    fn cone_hit<I: Isa>(&self, isa: I, o: [V<I>; 3], d: [V<I>; 3], t_max: V<I>) -> Hit<I> {
+    fn cone_hit<I: Isa>(
+        &self,
+        isa: I,
+        o: [V<I>; 3],
+        d: [V<I>; 3],
+        inv_dz: V<I>,
+        t_max: V<I>,
+    ) -> Hit<I> {
         let splat = |x: f64| V::splat_in(isa, x);
         let [ox, oy, oz] = o;
         let [dx, dy, dz] = d;
@@ -413,7 +429,7 @@ impl ConeChain {
         let mut absorber = splat(0.0);
         if self.z_tip > 0.0 {
             let r_tip = splat(self.z_tip * self.tan);
-            let t_f = (z_tip - oz) / dz;
+            let t_f = (z_tip - oz) * inv_dz;
             let (xf, yf) = (ox + t_f * dx, oy + t_f * dy);
             let ok = dz_nonzero
                 & t_f.simd_gt(t_eps)
@@ -424,7 +440,7 @@ impl ConeChain {
             lateral &= !ok;
         }
         let r_base = splat(self.z_base * self.tan);
-        let t_b = (z_base - oz) / dz;
+        let t_b = (z_base - oz) * inv_dz;
         let (xb, yb) = (ox + t_b * dx, oy + t_b * dy);
         let ok = dz_nonzero
             & t_b.simd_gt(t_eps)
@@ -464,13 +480,14 @@ impl ConeChain {
         }
     }
 
-    /// `t_lens` of `forward_path`: where a ray heading for the camera meets the lens plane.
+    /// `t_lens` of `forward_path`: where a ray heading for the camera meets the lens plane
+    /// (`inv_dz` = `1 / d_z`).
     #[inline(always)]
-    fn t_lens<I: Isa>(&self, isa: I, oz: V<I>, dz: V<I>) -> V<I> {
+    fn t_lens<I: Isa>(&self, isa: I, oz: V<I>, dz: V<I>, inv_dz: V<I>) -> V<I> {
         let splat = |x: f64| V::splat_in(isa, x);
         let lens_z = splat(self.lens_z);
         (dz.simd_lt(splat(0.0)) & oz.simd_gt(lens_z))
-            .select((lens_z - oz) / dz, splat(f64::INFINITY))
+            .select((lens_z - oz) * inv_dz, splat(f64::INFINITY))
     }
 
     /// One packet; see [`Self::forward`]. Returns the status codes (as f64), the reflected
@@ -490,9 +507,12 @@ impl ConeChain {
         // The codes as the bits of `f64` lanes (tiny subnormals): only selected, never
         // computed with, and turned into bytes by truncating their bits.
         let code = |s: ChainStatus| splat(f64::from_bits(u64::from(s as u8)));
-        // First segment: world point to the mirror or the lens plane.
-        let t_lens1 = self.t_lens(isa, oz, dz);
-        let h = self.cone_hit(isa, o, d, t_lens1);
+        // First segment: world point to the mirror or the lens plane, one reciprocal of
+        // `d_z` for the lens plane and the cone's faces (the same bits as the general path's
+        // two `1 / d_z`).
+        let inv_dz = splat(1.0) / dz;
+        let t_lens1 = self.t_lens(isa, oz, dz, inv_dz);
+        let h = self.cone_hit(isa, o, d, inv_dz, t_lens1);
         let [rx, ry, rz] = reflect(d, &h);
         // Second segment, after a front reflection: to the lens plane (the cone cannot be met
         // again).
@@ -506,10 +526,10 @@ impl ConeChain {
         // `Camera::accept`.
         let o_z = coz - splat(self.lens_z);
         let cam_missed = cdz.simd_ge(zero) | o_z.simd_le(zero);
-        let t = -o_z / cdz;
+        let inv_neg_dz = splat(1.0) / -cdz;
+        let t = o_z * inv_neg_dz;
         let (p_x, p_y) = (cox + t * cdx, coy + t * cdy);
-        let neg_dz = -cdz;
-        let (u_x, u_y) = (cdx / neg_dz, cdy / neg_dz);
+        let (u_x, u_y) = (cdx * inv_neg_dz, cdy * inv_neg_dz);
         let z_s = self.stop_z;
         let a2 = splat(self.stop_a2);
         let p2 = p_x * p_x + p_y * p_y;
@@ -522,8 +542,8 @@ impl ConeChain {
         } else {
             splat(f64::from_bits(u64::MAX))
         };
-        let focal = splat(self.focal);
-        let (ui_x, ui_y) = (u_x - p_x / focal, u_y - p_y / focal);
+        let inv_focal = splat(self.inv_focal);
+        let (ui_x, ui_y) = (u_x - p_x * inv_focal, u_y - p_y * inv_focal);
         let blocked_behind = if z_s < 0.0 {
             let depth = splat(-z_s);
             let (bx, by) = (p_x + ui_x * depth, p_y + ui_y * depth);
@@ -533,8 +553,8 @@ impl ConeChain {
         };
         let s_i = splat(self.s_i);
         let (s_x, s_y) = (p_x + ui_x * s_i, p_y + ui_y * s_i);
-        let pix_x = splat(self.c_x) - s_x / splat(self.pitch_x);
-        let pix_y = splat(self.c_y) - s_y / splat(self.pitch_y);
+        let pix_x = splat(self.c_x) - s_x * splat(self.inv_pitch_x);
+        let pix_y = splat(self.c_y) - s_y * splat(self.inv_pitch_y);
         let half = splat(-0.5);
         let on_grid = pix_x.simd_ge(half)
             & pix_y.simd_ge(half)
@@ -552,9 +572,9 @@ impl ConeChain {
         cam = rim.select(rim_code, cam);
         cam = cam_missed.select(code(ChainStatus::CameraMissed), cam);
         // The path's verdict before the camera: missed where the segment's `t_lens` is
-        // infinite. That is `(lens_z - coz) / cdz` where `cdz < 0` and `coz > lens_z`, the
-        // same bits as `t` above (`lens_z - coz == -o_z`, an exact negation, and the
-        // quotient's rounding is symmetric), so the division is not done twice.
+        // infinite. That is `(lens_z - coz) * (1 / cdz)` where `cdz < 0` and `coz > lens_z`,
+        // the same bits as `t` above (`lens_z - coz == -o_z` and `1 / cdz == -inv_neg_dz`,
+        // exact negations, and rounding is symmetric), so it is not computed twice.
         let heads_for_lens = cdz.simd_lt(zero) & coz.simd_gt(splat(self.lens_z));
         let mut status =
             (!heads_for_lens | t.simd_eq(inf)).select(code(ChainStatus::PathMissed), cam);
@@ -716,7 +736,7 @@ impl ConeChain {
         let o = [p_x, p_y, splat(self.lens_z)];
         // `backward_path`: the first segment to the mirror (`t_max` infinite), a front hit
         // reflects, and the reflected ray leaves (the cone cannot be met again).
-        let h = self.cone_hit(isa, o, d, splat(f64::INFINITY));
+        let h = self.cone_hit(isa, o, d, one / d[2], splat(f64::INFINITY));
         let [dx, dy, dz] = d;
         let [rx, ry, rz] = reflect(d, &h);
         let front = h.front;

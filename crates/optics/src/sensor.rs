@@ -37,13 +37,15 @@ impl Sensor {
         )
     }
 
-    /// Pixel position of a sensor-plane point (inverse of [`Self::pixel_to_sensor`]).
+    /// Pixel position of a sensor-plane point (inverse of [`Self::pixel_to_sensor`]). The
+    /// quotients by the pitches are products with their reciprocals
+    /// (docs/physics.md#camera, "Arithmetic").
     #[inline]
     pub fn sensor_to_pixel(&self, s_mm: Vec2) -> Vec2 {
         let c = self.principal_point_px;
         Vec2::new(
-            c.x - s_mm.x / self.pitch_x_mm,
-            c.y - s_mm.y / self.pitch_y_mm,
+            c.x - s_mm.x * (1.0 / self.pitch_x_mm),
+            c.y - s_mm.y * (1.0 / self.pitch_y_mm),
         )
     }
 

@@ -96,10 +96,11 @@ fn walk(
 #[inline]
 pub fn forward_path(rig: &Rig, ray: Ray) -> PathEnd {
     let lens_z = rig.camera.lens_z_system;
-    // Each segment ends where it crosses the lens plane heading for the camera.
+    // Each segment ends where it crosses the lens plane heading for the camera, the
+    // quotient as a product with `1 / d_z` (docs/physics.md#camera, "Arithmetic").
     let t_lens = |ray: &Ray| {
         if ray.dir.z < 0.0 && ray.origin.z > lens_z {
-            (lens_z - ray.origin.z) / ray.dir.z
+            (lens_z - ray.origin.z) * (1.0 / ray.dir.z)
         } else {
             f64::INFINITY
         }

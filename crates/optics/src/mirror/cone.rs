@@ -111,13 +111,16 @@ impl Cone {
                 }
             }
         }
-        // The absorbing flat faces: truncation (if any) and base.
+        // The absorbing flat faces: truncation (if any) and base, both through one
+        // reciprocal of `d_z` (the vectorised chain shares it with the lens-plane crossing of
+        // `forward_path`; docs/physics.md#camera, "Arithmetic").
         if d.z != 0.0 {
+            let inv_dz = 1.0 / d.z;
             for (z_face, present) in [(self.z_tip, self.z_tip > 0.0), (self.z_base, true)] {
                 if !present {
                     continue;
                 }
-                let t = (z_face - o.z) / d.z;
+                let t = (z_face - o.z) * inv_dz;
                 if t > T_EPSILON && t < best_t {
                     let x = o.x + t * d.x;
                     let y = o.y + t * d.y;
