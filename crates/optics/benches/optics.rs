@@ -4,7 +4,9 @@
 //! time per iteration divided by the set size is the cost of one call.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use katoptra_optics::mirror::{Cone, MeshMirror, MeshNormals, PlaneMirror, Quadric, QuadricKind};
+use katoptra_optics::mirror::{
+    Cone, MeshCastScratch, MeshMirror, MeshNormals, PlaneMirror, Quadric, QuadricKind,
+};
 use katoptra_optics::packet::{ChainOutput, ConeChain, RaySlices};
 use katoptra_optics::sampling::concentric_disk;
 use katoptra_optics::{
@@ -140,6 +142,16 @@ fn mirrors(c: &mut Criterion) {
                 rays.iter()
                     .filter(|r| black_box(mesh.intersect(r, f64::INFINITY)).is_some())
                     .count()
+            })
+        });
+        // The same casts through `intersect_many` (eight walks interleaved).
+        let t_max = vec![f64::INFINITY; rays.len()];
+        let mut hits = vec![None; rays.len()];
+        let mut scratch = MeshCastScratch::default();
+        group.bench_function(format!("{name}_many"), |b| {
+            b.iter(|| {
+                mesh.intersect_many(&rays, &t_max, &mut hits, &mut scratch);
+                black_box(&hits).iter().filter(|h| h.is_some()).count()
             })
         });
         let mut stock = mesh.clone();

@@ -519,85 +519,227 @@ impl WideBvh {
         &self,
         isa: I,
         tris: &[Tri],
-        (o_vec, d, inv): (&Vec3, &Vec3, &Vec3),
+        (o, d, inv): (&Vec3, &Vec3, &Vec3),
         t_max: f64,
     ) -> Option<(f64, u32)> {
-        let o = [o_vec.x, o_vec.y, o_vec.z];
-        let inv = [inv.x, inv.y, inv.z];
-        let mut best = t_max;
-        let mut found: Option<(f64, u32)> = None;
-        let mut stack = [0_u64; STACK];
-        let mut spilled: Vec<u64> = Vec::new();
-        let mut depth = 0;
-        let mut node = 0_u32;
-        loop {
-            let n = &self.nodes[node as usize];
-            let (t_in, hits) = slab4::<FINITE, I>(isa, n, &o, &inv, best);
-            // The leaves first, so that the internal children are judged against the best
-            // hit this node gives.
-            let mut leaves = hits & n.leaves;
-            while leaves != 0 {
-                let l = leaves.trailing_zeros() as usize;
-                leaves &= leaves - 1;
-                let key = n.child[l] & !LEAF;
-                if let Some(t) = tri_hit(&tris[key as usize], o_vec, d, best)
-                    && (t < best || found.is_some_and(|(_, k)| t == best && key < k))
-                {
-                    best = t;
-                    found = Some((t, key));
+        let mut walk = Traversal::default();
+        walk.start(*o, *d, inv, t_max);
+        while walk.step::<FINITE, I>(isa, self, tris) {}
+        walk.found
+    }
+
+    /// [`Self::cast_stream`] compiled for AVX2, as [`Self::cast_avx2`].
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn cast_stream_avx2(
+        &self,
+        token: crate::lanes::Avx2,
+        tris: &[Tri],
+        rays: &[CastRay],
+        hits: &mut [Option<(f64, u32)>],
+    ) {
+        self.cast_stream::<true, _>(token, tris, rays, hits);
+    }
+
+    /// [`Self::cast`] of every ray of `rays` (each with a finite `inv`) into `hits`, the
+    /// same hit for each, [`STREAM`] traversals interleaved: one node of each in turn, the
+    /// next node of each asked for from memory as soon as it is known, so that the cache
+    /// misses of one ray's walk overlap the work on the others (the latency hiding of
+    /// interleaved traversal: Wald, Benthin and Boulos 2008, cited at [`WideBvh`]; the
+    /// rays stay independent, each with its own stack and best hit).
+    #[inline(always)]
+    fn cast_stream<const FINITE: bool, I: Isa>(
+        &self,
+        isa: I,
+        tris: &[Tri],
+        rays: &[CastRay],
+        hits: &mut [Option<(f64, u32)>],
+    ) {
+        assert_eq!(rays.len(), hits.len());
+        let mut walks: [Traversal; STREAM] = Default::default();
+        // Which ray each walk traces (`usize::MAX`: none).
+        let mut ray_of = [usize::MAX; STREAM];
+        let mut next = 0;
+        // The next ray with a finite `inv`, those before it cast one at a time.
+        let take = |next: &mut usize, hits: &mut [Option<(f64, u32)>]| -> Option<usize> {
+            while let Some(r) = rays.get(*next) {
+                let i = *next;
+                *next += 1;
+                if r.inv.iter().all(|c| c.is_finite()) {
+                    return Some(i);
                 }
+                hits[i] =
+                    self.cast::<false, _>(Portable, tris, (&r.origin, &r.dir, &r.inv), r.t_max);
             }
-            let mut inner = hits & !n.leaves;
-            // One internal child: straight down to it without the stack, if the pop below
-            // would take it (its rounded-down distance not beyond the best hit). The pop
-            // would take it next unless entries spilled past the stack come first; the order
-            // does not change the hit (of equal `t`, the smaller triangle index wins).
-            if inner.count_ones() == 1 {
-                let l = inner.trailing_zeros() as usize;
-                if key_t(stack_key(t_in[l], 0)) <= best {
-                    node = n.child[l];
+            None
+        };
+        let mut active = 0;
+        for (w, walk) in walks.iter_mut().enumerate() {
+            if let Some(i) = take(&mut next, hits) {
+                let r = &rays[i];
+                walk.start(r.origin, r.dir, &r.inv, r.t_max);
+                ray_of[w] = i;
+                active += 1;
+            }
+        }
+        while active > 0 {
+            for (w, walk) in walks.iter_mut().enumerate() {
+                if ray_of[w] == usize::MAX || walk.step::<FINITE, I>(isa, self, tris) {
                     continue;
                 }
-                inner = 0;
-            }
-            // Otherwise onto the stack, sorted among themselves so that the nearest is on
-            // top (entries beyond a best hit found meanwhile are dropped when popped).
-            let base = depth;
-            while inner != 0 {
-                let l = inner.trailing_zeros() as usize;
-                inner &= inner - 1;
-                let c = n.child[l];
-                if depth < STACK {
-                    // Its node is read when the entry is popped: ask for it now (a hint,
-                    // no value changes; `c` indexes `nodes`, as the tree's checks ensure).
-                    isa.prefetch(&self.nodes[c as usize]);
-                    // Insertion among this node's entries, farthest deepest.
-                    let key = stack_key(t_in[l], c);
-                    let mut j = depth;
-                    while j > base && stack[j - 1] < key {
-                        stack[j] = stack[j - 1];
-                        j -= 1;
+                let found = walk.found;
+                match take(&mut next, hits) {
+                    Some(i) => {
+                        let r = &rays[i];
+                        walk.start(r.origin, r.dir, &r.inv, r.t_max);
+                        hits[ray_of[w]] = found;
+                        ray_of[w] = i;
                     }
-                    stack[j] = key;
-                    depth += 1;
-                } else {
-                    spilled.push(stack_key(t_in[l], c));
+                    None => {
+                        hits[ray_of[w]] = found;
+                        ray_of[w] = usize::MAX;
+                        active -= 1;
+                    }
                 }
             }
-            // The next node: the nearest entry not beyond the best hit so far.
-            loop {
-                let key = match spilled.pop() {
-                    Some(key) => key,
-                    None if depth > 0 => {
-                        depth -= 1;
-                        stack[depth]
-                    }
-                    None => return found,
-                };
-                if key_t(key) <= best {
-                    node = key as u32;
-                    break;
+        }
+    }
+}
+
+/// Traversals [`WideBvh::cast_stream`] interleaves.
+const STREAM: usize = 8;
+
+/// A ray for [`ParryMesh::cast_many`]: `origin + t dir` with `t < t_max`, and `inv` = `1 /
+/// dir` componentwise.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct CastRay {
+    pub origin: Vec3,
+    pub dir: Vec3,
+    pub inv: Vec3,
+    pub t_max: f64,
+}
+
+/// One ray's walk through [`WideBvh`]: its node, its stack of entries to visit (nearest on
+/// top; entries beyond [`STACK`] spill to the heap) and the best hit so far.
+#[derive(Clone, Debug)]
+struct Traversal {
+    o_vec: Vec3,
+    d: Vec3,
+    o: [f64; 3],
+    inv: [f64; 3],
+    best: f64,
+    found: Option<(f64, u32)>,
+    stack: [u64; STACK],
+    spilled: Vec<u64>,
+    depth: usize,
+    node: u32,
+}
+
+impl Default for Traversal {
+    fn default() -> Self {
+        Self {
+            o_vec: Vec3::zeros(),
+            d: Vec3::zeros(),
+            o: [0.0; 3],
+            inv: [0.0; 3],
+            best: 0.0,
+            found: None,
+            stack: [0; STACK],
+            spilled: Vec::new(),
+            depth: 0,
+            node: 0,
+        }
+    }
+}
+
+impl Traversal {
+    /// Starts the walk of the ray `(o, d, inv)` with `t < t_max` at the root (the stack's
+    /// old entries are never read: `depth` is 0).
+    #[inline(always)]
+    fn start(&mut self, o: Vec3, d: Vec3, inv: &Vec3, t_max: f64) {
+        self.o_vec = o;
+        self.d = d;
+        self.o = [o.x, o.y, o.z];
+        self.inv = [inv.x, inv.y, inv.z];
+        self.best = t_max;
+        self.found = None;
+        self.spilled.clear();
+        self.depth = 0;
+        self.node = 0;
+    }
+
+    /// Visits the current node: its leaves' triangles, then its internal children onto the
+    /// stack or straight down. Returns `false` when no node is left to visit (the hit is
+    /// `found`), otherwise `true` with the next node chosen and asked for from memory.
+    #[inline(always)]
+    fn step<const FINITE: bool, I: Isa>(&mut self, isa: I, bvh: &WideBvh, tris: &[Tri]) -> bool {
+        let n = &bvh.nodes[self.node as usize];
+        let (t_in, hits) = slab4::<FINITE, I>(isa, n, &self.o, &self.inv, self.best);
+        // The leaves first, so that the internal children are judged against the best hit
+        // this node gives.
+        let mut leaves = hits & n.leaves;
+        while leaves != 0 {
+            let l = leaves.trailing_zeros() as usize;
+            leaves &= leaves - 1;
+            let key = n.child[l] & !LEAF;
+            if let Some(t) = tri_hit(&tris[key as usize], &self.o_vec, &self.d, self.best)
+                && (t < self.best || self.found.is_some_and(|(_, k)| t == self.best && key < k))
+            {
+                self.best = t;
+                self.found = Some((t, key));
+            }
+        }
+        let mut inner = hits & !n.leaves;
+        // One internal child: straight down to it without the stack, if the pop below would
+        // take it (its rounded-down distance not beyond the best hit). The pop would take it
+        // next unless entries spilled past the stack come first; the order does not change
+        // the hit (of equal `t`, the smaller triangle index wins).
+        if inner.count_ones() == 1 {
+            let l = inner.trailing_zeros() as usize;
+            if key_t(stack_key(t_in[l], 0)) <= self.best {
+                self.node = n.child[l];
+                isa.prefetch(&bvh.nodes[self.node as usize]);
+                return true;
+            }
+            inner = 0;
+        }
+        // Otherwise onto the stack, sorted among themselves so that the nearest is on top
+        // (entries beyond a best hit found meanwhile are dropped when popped).
+        let base = self.depth;
+        while inner != 0 {
+            let l = inner.trailing_zeros() as usize;
+            inner &= inner - 1;
+            let c = n.child[l];
+            if self.depth < STACK {
+                // Its node is read when the entry is popped: ask for it now (a hint, no
+                // value changes; `c` indexes `nodes`, as the tree's checks ensure).
+                isa.prefetch(&bvh.nodes[c as usize]);
+                // Insertion among this node's entries, farthest deepest.
+                let key = stack_key(t_in[l], c);
+                let mut j = self.depth;
+                while j > base && self.stack[j - 1] < key {
+                    self.stack[j] = self.stack[j - 1];
+                    j -= 1;
                 }
+                self.stack[j] = key;
+                self.depth += 1;
+            } else {
+                self.spilled.push(stack_key(t_in[l], c));
+            }
+        }
+        // The next node: the nearest entry not beyond the best hit so far.
+        loop {
+            let key = match self.spilled.pop() {
+                Some(key) => key,
+                None if self.depth > 0 => {
+                    self.depth -= 1;
+                    self.stack[self.depth]
+                }
+                None => return false,
+            };
+            if key_t(key) <= self.best {
+                self.node = key as u32;
+                return true;
             }
         }
     }
@@ -681,6 +823,22 @@ impl ParryMesh {
         }
         let _ = avx2;
         self.wide.cast::<true, _>(Portable, tris, ray, t_max)
+    }
+
+    /// [`Self::cast`] of every ray of `rays` into `hits` (the same hit for each ray), the
+    /// traversals interleaved ([`WideBvh::cast_stream`]). `inv` is set here.
+    pub(crate) fn cast_many(&self, rays: &mut [CastRay], hits: &mut [Option<(f64, u32)>]) {
+        for r in rays.iter_mut() {
+            r.inv = Vec3::new(1.0 / r.dir.x, 1.0 / r.dir.y, 1.0 / r.dir.z);
+        }
+        let tris = &self.tris[..];
+        #[cfg(target_arch = "x86_64")]
+        if let Some(token) = crate::lanes::Avx2::detect() {
+            #[allow(unsafe_code)]
+            // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.
+            return unsafe { self.wide.cast_stream_avx2(token, tris, rays, hits) };
+        }
+        self.wide.cast_stream::<true, _>(Portable, tris, rays, hits);
     }
 
     /// As [`Self::cast`], through the `TriMesh`'s own BVH and triangle test (parry's
@@ -921,6 +1079,8 @@ mod tests {
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
         let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
         let (mut hits, mut ties, mut aligned) = (0, 0, 0);
+        // Every cast below with its hit, for the interleaved casts.
+        let mut streamed = Vec::new();
         for i in 0..60_000 {
             let (origin, dir) = match i % 4 {
                 // From the world toward the apex region (the benchmark's rays).
@@ -951,6 +1111,7 @@ mod tests {
                 }
             };
             let a = mesh.cast(&origin, &dir, f64::INFINITY);
+            streamed.push((origin, dir, f64::INFINITY, a));
             let portable = mesh.cast_on(&origin, &dir, f64::INFINITY, false);
             assert_eq!(
                 a.map(|(t, k)| (t.to_bits(), k)),
@@ -972,6 +1133,7 @@ mod tests {
                     }
                     // The bound excludes a hit at exactly t_max, as parry's does.
                     let bound = mesh.cast(&origin, &dir, ta);
+                    streamed.push((origin, dir, ta, bound));
                     let bound_ref = find_best_reference(&bvh, &frag, &tris, &origin, &dir, ta);
                     assert_eq!(
                         bound.map(|h| h.0.to_bits()),
@@ -986,6 +1148,39 @@ mod tests {
             hits > 30_000 && aligned > 10_000,
             "{hits} hits, {aligned} aligned"
         );
+        // The interleaved casts find each ray's own hit, bit for bit: in one call, and in
+        // calls of a few rays (fewer than the walks interleaved); the dispatched (AVX2)
+        // and the portable copy. Axis-aligned rays (an infinite `inv`) are cast one at a
+        // time inside the call.
+        let mut rays: Vec<CastRay> = streamed
+            .iter()
+            .map(|&(origin, dir, t_max, _)| CastRay {
+                origin,
+                dir,
+                inv: Vec3::zeros(),
+                t_max,
+            })
+            .collect();
+        let expected: Vec<_> = streamed
+            .iter()
+            .map(|s| s.3.map(|(t, k)| (t.to_bits(), k)))
+            .collect();
+        let bits = |h: &[Option<(f64, u32)>]| -> Vec<_> {
+            h.iter().map(|h| h.map(|(t, k)| (t.to_bits(), k))).collect()
+        };
+        let mut found = vec![None; rays.len()];
+        mesh.cast_many(&mut rays, &mut found);
+        assert_eq!(bits(&found), expected);
+        for (r, e) in rays.chunks_mut(3).zip(expected.chunks(3)) {
+            let mut f = vec![None; r.len()];
+            mesh.cast_many(r, &mut f);
+            assert_eq!(bits(&f), e);
+        }
+        let mut portable = vec![None; rays.len()];
+        mesh.wide
+            .cast_stream::<true, _>(Portable, &mesh.tris, &rays, &mut portable);
+        assert_eq!(bits(&portable), expected);
+        assert!(rays.len() > 90_000, "{}", rays.len());
         eprintln!(
             "{hits} hits, {ties} ties; {} wide nodes of {} bytes",
             mesh.wide.nodes.len(),

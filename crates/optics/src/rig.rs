@@ -33,8 +33,19 @@ impl Rig {
     /// Nearest hit on the mirror or an occluder with `t` in `(T_EPSILON, t_max)`.
     #[inline]
     pub fn nearest_hit(&self, ray: &Ray, t_max: f64) -> Option<SceneHit> {
-        let best = self.mirror.intersect(ray, t_max).map(SceneHit::Mirror);
-        self.nearest_occluder_before(ray, t_max, best)
+        self.nearest_hit_given(ray, t_max, self.mirror.intersect(ray, t_max))
+    }
+
+    /// [`Self::nearest_hit`] when the mirror's hit is already known: `mirror_hit` is
+    /// `self.mirror.intersect(ray, t_max)` (as `Mirror::intersect_many` gives it).
+    #[inline]
+    pub fn nearest_hit_given(
+        &self,
+        ray: &Ray,
+        t_max: f64,
+        mirror_hit: Option<MirrorHit>,
+    ) -> Option<SceneHit> {
+        self.nearest_occluder_before(ray, t_max, mirror_hit.map(SceneHit::Mirror))
     }
 
     /// Nearest hit on an occluder with `t` in `(T_EPSILON, t_max)`: what a segment can meet

@@ -4,9 +4,10 @@
 //! hands back. Either way each ray gets bit for bit what [`forward_fate`] gives it.
 
 use crate::fate::{BlockReason, Fate};
-use crate::path::forward_fate;
+use crate::path::{PathEnd, Walk, forward_fate, forward_fate_of, forward_segment_end};
+use katoptra_optics::mirror::MirrorCastScratch;
 use katoptra_optics::packet::{ChainOutput, ChainStatus, ConeChain, RaySlices};
-use katoptra_optics::{Ray, Rig, SensorHit, Vec2, Vec3};
+use katoptra_optics::{MirrorHit, Ray, Rig, SensorHit, Vec2, Vec3};
 
 /// Rays in structure-of-arrays form, reusable (clearing keeps the allocations).
 #[derive(Clone, Debug, Default)]
@@ -104,12 +105,105 @@ impl RayBuffer {
     }
 }
 
+/// The general forward path ([`forward_fate`]) for many rays at once: on a rig whose
+/// mirror casts in batches (a mesh, `Mirror::casts_in_batches`), every ray still going
+/// asks its segment's mirror query in one `Mirror::intersect_many` call, so that the mesh
+/// casts of different rays interleave (their cache misses overlap); each path then takes
+/// its hit by the one-ray loop's own rule (`Walk::advance`). Other rigs: one
+/// [`forward_fate`] a ray. Either way each ray gets bit for bit what [`forward_fate`]
+/// gives it. The buffers are kept between calls.
+#[derive(Clone, Debug, Default)]
+pub struct ForwardWave {
+    walks: Vec<Walk>,
+    ends: Vec<PathEnd>,
+    going: Vec<usize>,
+    rays: Vec<Ray>,
+    t_end: Vec<f64>,
+    hits: Vec<Option<MirrorHit>>,
+    scratch: MirrorCastScratch,
+}
+
+impl ForwardWave {
+    /// Calls `f(i, fate, sensor hit, throughput)` for every ray `i` of `0..n` (`ray(i)`),
+    /// in order: what [`forward_fate`] returns for it.
+    pub fn trace(
+        &mut self,
+        rig: &Rig,
+        n: usize,
+        ray: impl Fn(usize) -> Ray,
+        mut f: impl FnMut(usize, Fate, Option<SensorHit>, f64),
+    ) {
+        if !rig.mirror.casts_in_batches() {
+            for i in 0..n {
+                let (fate, hit, throughput) = forward_fate(rig, ray(i));
+                f(i, fate, hit, throughput);
+            }
+            return;
+        }
+        let Self {
+            walks,
+            ends,
+            going,
+            rays,
+            t_end,
+            hits,
+            scratch,
+        } = self;
+        walks.clear();
+        walks.extend((0..n).map(|i| Walk::new(ray(i))));
+        // Every path ends (a reflection count bound), so every slot is overwritten.
+        ends.clear();
+        ends.resize(n, PathEnd::Missed);
+        going.clear();
+        going.extend(0..n);
+        while !going.is_empty() {
+            rays.clear();
+            t_end.clear();
+            for w in going
+                .iter()
+                .map(|&i| &walks[i])
+                .filter(|w| w.tests_mirror(rig))
+            {
+                rays.push(*w.ray());
+                t_end.push(forward_segment_end(rig, w.ray()));
+            }
+            hits.clear();
+            hits.resize(rays.len(), None);
+            rig.mirror.intersect_many(rays, t_end, hits, scratch);
+            let mut mirror_hits = hits.iter();
+            going.retain(|&i| {
+                let w = &mut walks[i];
+                let t_end = forward_segment_end(rig, w.ray());
+                // The query `next_hit` makes, the mirror's part from the batch.
+                let hit = if w.tests_mirror(rig) {
+                    let mirror_hit = mirror_hits.next().copied().flatten();
+                    rig.nearest_hit_given(w.ray(), t_end, mirror_hit)
+                } else {
+                    rig.nearest_occluder_hit(w.ray(), t_end)
+                };
+                match w.advance(rig, hit, t_end, true) {
+                    Some(end) => {
+                        ends[i] = end;
+                        false
+                    }
+                    None => true,
+                }
+            });
+        }
+        for (i, end) in ends.iter().enumerate() {
+            let (fate, hit, throughput) = forward_fate_of(rig, *end);
+            f(i, fate, hit, throughput);
+        }
+    }
+}
+
 /// A rig's forward tracer: the vectorised chain when the rig allows it.
 #[derive(Clone, Debug)]
 pub struct ForwardBatch<'a> {
     rig: &'a Rig,
     chain: Option<ConeChain>,
     out: ChainOutput,
+    wave: ForwardWave,
 }
 
 impl<'a> ForwardBatch<'a> {
@@ -118,6 +212,7 @@ impl<'a> ForwardBatch<'a> {
             rig,
             chain: ConeChain::new(rig),
             out: ChainOutput::default(),
+            wave: ForwardWave::default(),
         }
     }
 
@@ -127,6 +222,7 @@ impl<'a> ForwardBatch<'a> {
             rig,
             chain: None,
             out: ChainOutput::default(),
+            wave: ForwardWave::default(),
         }
     }
 
@@ -143,10 +239,7 @@ impl<'a> ForwardBatch<'a> {
         mut f: impl FnMut(usize, Fate, Option<SensorHit>, f64),
     ) {
         let Some(chain) = &self.chain else {
-            for i in 0..rays.len() {
-                let (fate, hit, throughput) = forward_fate(self.rig, rays.ray(i));
-                f(i, fate, hit, throughput);
-            }
+            self.wave.trace(self.rig, rays.len(), |i| rays.ray(i), f);
             return;
         };
         chain.forward(rays.slices(), &mut self.out);

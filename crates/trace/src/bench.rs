@@ -18,7 +18,7 @@
 //!   from the pupil), so no work is skipped.
 
 use crate::CHUNK_RAYS;
-use crate::batch::RayBuffer;
+use crate::batch::{ForwardWave, RayBuffer};
 use crate::fate::{Fate, PathClass};
 use crate::path::forward_fate;
 use crate::rng::{Stream, chunk_rng};
@@ -200,18 +200,23 @@ impl ChainSummary {
     }
 }
 
-/// Traces rays `range` of the bundle forward, one at a time through the general path
-/// (`forward_fate`: any mirror, pose and occluders).
+/// Traces rays `range` of the bundle forward through the general path (`forward_fate`:
+/// any mirror, pose and occluders), through `wave` (`ForwardWave`: one ray at a time, or a
+/// mesh's casts interleaved).
 pub fn trace_range_scalar(
     rig: &Rig,
     bundle: &RayBuffer,
     range: std::ops::Range<usize>,
+    wave: &mut ForwardWave,
 ) -> ChainSummary {
     let mut s = ChainSummary::default();
-    for i in range {
-        let (fate, hit, _) = forward_fate(rig, bundle.ray(i));
-        s.add(fate, hit.map(|h| h.pixel));
-    }
+    let start = range.start;
+    wave.trace(
+        rig,
+        range.len(),
+        |i| bundle.ray(start + i),
+        |_, fate, hit, _| s.add(fate, hit.map(|h| h.pixel)),
+    );
     s
 }
 
@@ -262,7 +267,8 @@ pub fn trace_range_packet(
 /// Which implementation traces a bundle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Kernel {
-    /// One ray at a time through `forward_fate` (any rig).
+    /// The general path, `forward_fate` (any rig; a mesh's casts interleaved across rays by
+    /// `ForwardWave`, the same bits).
     Scalar,
     /// The vectorised chain (analytic cone rigs; other rigs fall back to `Scalar`).
     Packet,
@@ -287,10 +293,13 @@ pub fn trace_bundle(rig: &Rig, bundle: &RayBuffer, kernel: Kernel) -> ChainSumma
         Kernel::Scalar => None,
     };
     let parts: Vec<ChainSummary> = chunks(n)
-        .map_init(ChainOutput::default, |out, range| match &chain {
-            Some(chain) => trace_range_packet(rig, chain, bundle, range, out),
-            None => trace_range_scalar(rig, bundle, range),
-        })
+        .map_init(
+            || (ChainOutput::default(), ForwardWave::default()),
+            |(out, wave), range| match &chain {
+                Some(chain) => trace_range_packet(rig, chain, bundle, range, out),
+                None => trace_range_scalar(rig, bundle, range, wave),
+            },
+        )
         .collect();
     let mut s = ChainSummary::default();
     for p in &parts {
@@ -305,13 +314,13 @@ pub fn trace_bundle(rig: &Rig, bundle: &RayBuffer, kernel: Kernel) -> ChainSumma
 pub fn first_casts(rig: &Rig, bundle: &RayBuffer) -> u64 {
     chunks(bundle.len())
         .map(|range| {
-            range
-                .filter(|&i| {
-                    rig.mirror
-                        .intersect(&bundle.ray(i), f64::INFINITY)
-                        .is_some()
-                })
-                .count() as u64
+            let rays: Vec<Ray> = range.map(|i| bundle.ray(i)).collect();
+            let t_max = vec![f64::INFINITY; rays.len()];
+            let mut hits = vec![None; rays.len()];
+            let mut scratch = katoptra_optics::mirror::MirrorCastScratch::default();
+            rig.mirror
+                .intersect_many(&rays, &t_max, &mut hits, &mut scratch);
+            hits.iter().filter(|h| h.is_some()).count() as u64
         })
         .sum()
 }
@@ -325,7 +334,7 @@ mod tests {
         let rig = peer_rig();
         let bundle = forward_bundle(20_000, 1);
         assert_eq!(bundle.len(), 20_000);
-        let s = trace_range_scalar(&rig, &bundle, 0..bundle.len());
+        let s = trace_range_scalar(&rig, &bundle, 0..bundle.len(), &mut ForwardWave::default());
         let chain = ConeChain::new(&rig).unwrap();
         let mut out = ChainOutput::default();
         let p = trace_range_packet(&rig, &chain, &bundle, 0..bundle.len(), &mut out);

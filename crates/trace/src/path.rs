@@ -13,16 +13,16 @@ use katoptra_optics::{Ray, Rig, SceneHit, SensorHit, SurfaceSide, Vec2};
 /// matters for concave or meshed surfaces.
 pub const MAX_REFLECTIONS: u32 = 8;
 
-/// The segment's nearest hit after `reflections` reflections: mirror and occluders, or only
+/// The segment's nearest hit for `walk`'s current segment: mirror and occluders, or only
 /// the occluders once a mirror that cannot be met again has reflected the ray (a convex
 /// surface, docs/physics.md#mirrors, "One reflection": a second test could only find a
 /// round-off root).
 #[inline]
-fn next_hit(rig: &Rig, ray: &Ray, t_max: f64, reflections: u32) -> Option<SceneHit> {
-    if reflections > 0 && rig.mirror.reflects_at_most_once() {
-        rig.nearest_occluder_hit(ray, t_max)
+fn next_hit(rig: &Rig, walk: &Walk, t_max: f64) -> Option<SceneHit> {
+    if walk.tests_mirror(rig) {
+        rig.nearest_hit(walk.ray(), t_max)
     } else {
-        rig.nearest_hit(ray, t_max)
+        rig.nearest_occluder_hit(walk.ray(), t_max)
     }
 }
 
@@ -44,50 +44,107 @@ pub enum PathEnd {
     Missed,
 }
 
+/// One path's state in [`walk`]'s loop: the current segment's ray (system frame) and what
+/// the path has met so far.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Walk {
+    ray: Ray,
+    throughput: f64,
+    reflections: u32,
+    last_mirror_xy: Vec2,
+}
+
+impl Walk {
+    #[inline]
+    pub(crate) fn new(ray: Ray) -> Self {
+        Self {
+            ray,
+            throughput: 1.0,
+            reflections: 0,
+            last_mirror_xy: Vec2::zeros(),
+        }
+    }
+
+    /// The current segment.
+    #[inline]
+    pub(crate) fn ray(&self) -> &Ray {
+        &self.ray
+    }
+
+    /// Whether the current segment's nearest-hit query includes the mirror ([`next_hit`]):
+    /// not after a reflection off a mirror that reflects at most once.
+    #[inline]
+    pub(crate) fn tests_mirror(&self, rig: &Rig) -> bool {
+        self.reflections == 0 || !rig.mirror.reflects_at_most_once()
+    }
+
+    /// Takes `hit`, the current segment's nearest hit before `t_end` ([`next_hit`]): the
+    /// path's end, or `None` with the next segment set up (a reflection). With
+    /// `must_reach_end`, a segment without an end that meets nothing is a miss.
+    #[inline(always)]
+    pub(crate) fn advance(
+        &mut self,
+        rig: &Rig,
+        hit: Option<SceneHit>,
+        t_end: f64,
+        must_reach_end: bool,
+    ) -> Option<PathEnd> {
+        match hit {
+            None if must_reach_end && !t_end.is_finite() => Some(PathEnd::Missed),
+            None => Some(PathEnd::Leaves {
+                ray: self.ray,
+                reflections: self.reflections,
+                last_mirror_xy: self.last_mirror_xy,
+                throughput: self.throughput,
+            }),
+            Some(SceneHit::Occluder { index, .. }) => {
+                Some(PathEnd::Blocked(BlockReason::Occluder(index)))
+            }
+            Some(SceneHit::Mirror(hit)) => match hit.side {
+                SurfaceSide::Front => {
+                    if self.reflections == MAX_REFLECTIONS {
+                        return Some(PathEnd::Missed);
+                    }
+                    self.reflections += 1;
+                    self.throughput *= rig.mirror.reflectance;
+                    self.last_mirror_xy = hit.point.xy();
+                    self.ray = Ray::new(hit.point, reflect(&self.ray.dir, &hit.normal));
+                    None
+                }
+                SurfaceSide::Back => Some(PathEnd::Blocked(BlockReason::MirrorBack)),
+                SurfaceSide::Absorber => Some(PathEnd::Blocked(BlockReason::MirrorAbsorber)),
+            },
+        }
+    }
+}
+
 /// The loop both directions share: follows `ray` (system frame) through mirror reflections
 /// until a segment meets nothing before `segment_end` of it (infinity: the segment does not
 /// end), is absorbed, or has reflected [`MAX_REFLECTIONS`] times. With `must_reach_end`, a
 /// segment without an end that meets nothing is a miss (forward: it never reaches the
 /// camera).
 #[inline(always)]
-fn walk(
-    rig: &Rig,
-    mut ray: Ray,
-    segment_end: impl Fn(&Ray) -> f64,
-    must_reach_end: bool,
-) -> PathEnd {
-    let mut throughput = 1.0;
-    let mut reflections = 0;
-    let mut last_mirror_xy = Vec2::zeros();
+fn walk(rig: &Rig, ray: Ray, segment_end: impl Fn(&Ray) -> f64, must_reach_end: bool) -> PathEnd {
+    let mut walk = Walk::new(ray);
     loop {
-        let t_end = segment_end(&ray);
-        match next_hit(rig, &ray, t_end, reflections) {
-            None if must_reach_end && !t_end.is_finite() => return PathEnd::Missed,
-            None => {
-                return PathEnd::Leaves {
-                    ray,
-                    reflections,
-                    last_mirror_xy,
-                    throughput,
-                };
-            }
-            Some(SceneHit::Occluder { index, .. }) => {
-                return PathEnd::Blocked(BlockReason::Occluder(index));
-            }
-            Some(SceneHit::Mirror(hit)) => match hit.side {
-                SurfaceSide::Front => {
-                    if reflections == MAX_REFLECTIONS {
-                        return PathEnd::Missed;
-                    }
-                    reflections += 1;
-                    throughput *= rig.mirror.reflectance;
-                    last_mirror_xy = hit.point.xy();
-                    ray = Ray::new(hit.point, reflect(&ray.dir, &hit.normal));
-                }
-                SurfaceSide::Back => return PathEnd::Blocked(BlockReason::MirrorBack),
-                SurfaceSide::Absorber => return PathEnd::Blocked(BlockReason::MirrorAbsorber),
-            },
+        let t_end = segment_end(walk.ray());
+        let hit = next_hit(rig, &walk, t_end);
+        if let Some(end) = walk.advance(rig, hit, t_end, must_reach_end) {
+            return end;
         }
+    }
+}
+
+/// Where a forward segment ends: where it crosses the lens plane heading for the camera
+/// (infinity: it does not), the quotient as a product with `1 / d_z`
+/// (docs/physics.md#camera, "Arithmetic").
+#[inline]
+pub(crate) fn forward_segment_end(rig: &Rig, ray: &Ray) -> f64 {
+    let lens_z = rig.camera.lens_z_system;
+    if ray.dir.z < 0.0 && ray.origin.z > lens_z {
+        (lens_z - ray.origin.z) * (1.0 / ray.dir.z)
+    } else {
+        f64::INFINITY
     }
 }
 
@@ -95,24 +152,19 @@ fn walk(
 /// absorbed, or leaves the rig (missed).
 #[inline]
 pub fn forward_path(rig: &Rig, ray: Ray) -> PathEnd {
-    let lens_z = rig.camera.lens_z_system;
-    // Each segment ends where it crosses the lens plane heading for the camera, the
-    // quotient as a product with `1 / d_z` (docs/physics.md#camera, "Arithmetic").
-    let t_lens = |ray: &Ray| {
-        if ray.dir.z < 0.0 && ray.origin.z > lens_z {
-            (lens_z - ray.origin.z) * (1.0 / ray.dir.z)
-        } else {
-            f64::INFINITY
-        }
-    };
-    walk(rig, ray, t_lens, true)
+    walk(rig, ray, |ray| forward_segment_end(rig, ray), true)
 }
 
 /// The fate of a forward ray, its sensor hit when it lands, and its throughput
 /// (product of reflectances).
 #[inline]
 pub fn forward_fate(rig: &Rig, ray: Ray) -> (Fate, Option<SensorHit>, f64) {
-    let end = forward_path(rig, ray);
+    forward_fate_of(rig, forward_path(rig, ray))
+}
+
+/// [`forward_fate`] of a forward path that ended as `end`: the camera's verdict on it.
+#[inline]
+pub(crate) fn forward_fate_of(rig: &Rig, end: PathEnd) -> (Fate, Option<SensorHit>, f64) {
     match end {
         PathEnd::Leaves {
             ray, throughput, ..

@@ -65,7 +65,8 @@ fn tracing_does_not_allocate_per_ray() {
     let w = direction_from_az_el(0.5, 8f64.to_radians()) * 1000.0;
 
     // 1. A batch with its buffers in place allocates nothing, vectorised or not (the mesh
-    //    rig goes one ray at a time through the BVH).
+    //    rig's casts go through the BVH a batch at a time, `ForwardWave`, in buffers the
+    //    batch keeps).
     for rig in [&analytic, &mesh] {
         let region = katoptra_trace::ImportanceRegion::build(rig, &w);
         let mut buf = RayBuffer::with_capacity(8192);

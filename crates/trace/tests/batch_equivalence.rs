@@ -36,36 +36,7 @@ fn rays(seed: u64, n: usize) -> RayBuffer {
 fn check(rig: &Rig, buf: &RayBuffer) -> ([usize; 9], [usize; 2]) {
     let mut batch = ForwardBatch::new(rig);
     assert!(batch.is_vectorised());
-    let mut seen = 0;
-    let mut direct_ghost = [0, 0];
-    batch.trace(buf, |i, fate, hit, throughput| {
-        let (f2, h2, t2) = forward_fate(rig, buf.ray(i));
-        assert_eq!(fate, f2, "ray {i}");
-        match fate {
-            Fate::Direct => direct_ghost[0] += 1,
-            Fate::Ghost => direct_ghost[1] += 1,
-            _ => {}
-        }
-        assert_eq!(throughput.to_bits(), t2.to_bits(), "ray {i}");
-        match (hit, h2) {
-            (Some(a), Some(b)) => {
-                for (x, y) in [
-                    (a.pixel.x, b.pixel.x),
-                    (a.pixel.y, b.pixel.y),
-                    (a.sensor_mm.x, b.sensor_mm.x),
-                    (a.sensor_mm.y, b.sensor_mm.y),
-                    (a.lens_point_mm.x, b.lens_point_mm.x),
-                    (a.lens_point_mm.y, b.lens_point_mm.y),
-                ] {
-                    assert_eq!(x.to_bits(), y.to_bits(), "ray {i}");
-                }
-            }
-            (None, None) => {}
-            _ => panic!("ray {i}: hit mismatch"),
-        }
-        seen += 1;
-    });
-    assert_eq!(seen, buf.len());
+    let direct_ghost = same_as_one_ray_path(&mut batch, rig, buf);
     // The kernel `forward` dispatched to (AVX2 and FMA where the CPU has them) and the
     // portable one give the same bits.
     let chain = ConeChain::new(rig).expect("a chain rig");
@@ -97,6 +68,43 @@ fn check(rig: &Rig, buf: &RayBuffer) -> ([usize; 9], [usize; 2]) {
         by_status[ChainStatus::from_code(s) as usize] += 1;
     }
     (by_status, direct_ghost)
+}
+
+/// [`check`]'s first part, for any rig: `batch` gives every ray of `buf` bit for bit what
+/// `forward_fate` gives it (fate, throughput, pixel, sensor and lens points), in order;
+/// returns the direct and ghost landings.
+fn same_as_one_ray_path(batch: &mut ForwardBatch, rig: &Rig, buf: &RayBuffer) -> [usize; 2] {
+    let mut seen = 0;
+    let mut direct_ghost = [0, 0];
+    batch.trace(buf, |i, fate, hit, throughput| {
+        let (f2, h2, t2) = forward_fate(rig, buf.ray(i));
+        assert_eq!(fate, f2, "ray {i}");
+        match fate {
+            Fate::Direct => direct_ghost[0] += 1,
+            Fate::Ghost => direct_ghost[1] += 1,
+            _ => {}
+        }
+        assert_eq!(throughput.to_bits(), t2.to_bits(), "ray {i}");
+        match (hit, h2) {
+            (Some(a), Some(b)) => {
+                for (x, y) in [
+                    (a.pixel.x, b.pixel.x),
+                    (a.pixel.y, b.pixel.y),
+                    (a.sensor_mm.x, b.sensor_mm.x),
+                    (a.sensor_mm.y, b.sensor_mm.y),
+                    (a.lens_point_mm.x, b.lens_point_mm.x),
+                    (a.lens_point_mm.y, b.lens_point_mm.y),
+                ] {
+                    assert_eq!(x.to_bits(), y.to_bits(), "ray {i}");
+                }
+            }
+            (None, None) => {}
+            _ => panic!("ray {i}: hit mismatch"),
+        }
+        seen += 1;
+    });
+    assert_eq!(seen, buf.len());
+    direct_ghost
 }
 
 #[test]
@@ -152,6 +160,79 @@ fn rigs_the_chain_does_not_cover_use_the_general_path() {
     let mesh = common::mesh_cone(&rig, 64, 8);
     assert!(ConeChain::new(&mesh).is_none());
     assert!(!ForwardBatch::new(&mesh).is_vectorised());
+}
+
+/// On mesh rigs the general path asks every segment's mirror query for a whole batch at
+/// once (`ForwardWave`, the casts of different rays interleaved): every ray still gets
+/// bit for bit what the one-ray path gives it. Mesh cones with the lens at the tip (the
+/// benchmark's rig and bundle: about half the landings ghosts) and below it, in the
+/// identity pose and tilted and shifted (the casts in the mirror's frame), with an
+/// occluder that blocks some rays, and one batch reused for batches of other lengths.
+#[test]
+fn mesh_rigs_batch_their_casts_and_keep_the_one_ray_paths_bits() {
+    use katoptra_optics::{Occluder, OccluderShape, Vec2};
+    let tilted = |rig: &Rig| {
+        let mut rig = rig.clone();
+        let pose = nalgebra::Isometry3::new(
+            nalgebra::Vector3::new(0.3, -0.2, 0.5),
+            nalgebra::Vector3::new(0.02, -0.015, 0.3),
+        );
+        rig.mirror = katoptra_optics::Mirror::new(rig.mirror.geometry.clone(), 0.9, pose);
+        rig
+    };
+    let with_occluder = |rig: &Rig| {
+        let mut rig = rig.clone();
+        rig.occluders.push(Occluder {
+            name: "post".into(),
+            shape: OccluderShape::Cylinder {
+                center: Vec2::new(20.0, 5.0),
+                radius: 6.0,
+                z_min: -30.0,
+                z_max: 60.0,
+            },
+        });
+        rig
+    };
+    let peer = katoptra_trace::bench::peer_mesh_rig(64, 8);
+    let proto = common::mesh_cone(
+        &common::prototype(6.0, 11.0, 0.0, common::focus(1000.0)),
+        96,
+        12,
+    );
+    let (mut landed, mut direct, mut ghost, mut blocked) = (0, 0, 0, 0);
+    for (k, rig) in [
+        peer.clone(),
+        tilted(&peer),
+        with_occluder(&proto),
+        tilted(&proto),
+    ]
+    .iter()
+    .enumerate()
+    {
+        assert!(rig.mirror.casts_in_batches());
+        let mut batch = ForwardBatch::new(rig);
+        assert!(!batch.is_vectorised());
+        for (seed, n) in [(10 + k as u64, 6_001), (20 + k as u64, 37)] {
+            let buf = if k < 2 {
+                katoptra_trace::bench::forward_bundle(n, seed)
+            } else {
+                rays(seed, n)
+            };
+            let [d, g] = same_as_one_ray_path(&mut batch, rig, &buf);
+            (direct, ghost) = (direct + d, ghost + g);
+            for i in 0..buf.len() {
+                match forward_fate(rig, buf.ray(i)).0 {
+                    Fate::Blocked(_) => blocked += 1,
+                    Fate::Missed | Fate::Unreflected => {}
+                    _ => landed += 1,
+                }
+            }
+        }
+    }
+    assert!(
+        landed > 4_000 && direct > 2_000 && ghost > 2_000 && blocked > 500,
+        "too few rays of each kind: {landed} landed ({direct} direct, {ghost} ghost), {blocked} blocked"
+    );
 }
 
 #[test]

@@ -3,7 +3,7 @@
 
 use super::{MirrorHit, SurfaceSide, T_EPSILON, TriangleSoup};
 use crate::math::{Ray, Vec3};
-use crate::parry_adapter::ParryMesh;
+use crate::parry_adapter::{CastRay, ParryMesh};
 
 /// Offset (mm) at which mesh ray casts start; see `MeshMirror::intersect`.
 const MESH_T_OFFSET: f64 = 1e-7;
@@ -42,6 +42,15 @@ pub enum MeshError {
     NormalCount { normals: usize, vertices: usize },
     #[error("the BVH could not be built: {0}")]
     Bvh(String),
+}
+
+/// Buffers [`MeshMirror::intersect_many`] reuses between calls, so that a batch of casts
+/// allocates nothing once they have grown to the batch's size.
+#[derive(Clone, Debug, Default)]
+pub struct MeshCastScratch {
+    casts: Vec<CastRay>,
+    found: Vec<Option<(f64, u32)>>,
+    t0: Vec<f64>,
 }
 
 #[derive(Clone, Debug)]
@@ -197,19 +206,67 @@ impl MeshMirror {
         &self.vertices
     }
 
+    /// The cast's start along `ray`: a little along it, so that a ray leaving the mesh does
+    /// not re-hit the triangle it left (round-off puts that hit near t = 0); the offset is
+    /// far below any length in the model but above the mesh's round-off.
+    #[inline]
+    fn cast_start(ray: &Ray) -> (f64, Vec3) {
+        let t0 = MESH_T_OFFSET / ray.dir.norm();
+        (t0, ray.at(t0))
+    }
+
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_max: f64) -> Option<MirrorHit> {
-        // Start the cast a little along the ray so that a ray leaving the mesh does not
-        // re-hit the triangle it left (round-off puts that hit near t = 0); the offset is
-        // far below any length in the model but above the mesh's round-off.
-        let t0 = MESH_T_OFFSET / ray.dir.norm();
-        let start = ray.at(t0);
+        let (t0, start) = Self::cast_start(ray);
         let (t_rel, tri) = if self.stock_bvh {
             self.parry.cast_stock(&start, &ray.dir, t_max - t0)?
         } else {
             self.parry.cast(&start, &ray.dir, t_max - t0)?
         };
-        let t = t0 + t_rel;
+        self.hit(ray, t0 + t_rel, tri)
+    }
+
+    /// [`Self::intersect`] of ray `i` of `rays` with its `t_max[i]` into `hits[i]`, for every
+    /// `i`: the same hits, the mesh casts interleaved (several rays' walks through the BVH
+    /// at once, so that their cache misses overlap). `scratch` is reused between calls.
+    pub fn intersect_many(
+        &self,
+        rays: &[Ray],
+        t_max: &[f64],
+        hits: &mut [Option<MirrorHit>],
+        scratch: &mut MeshCastScratch,
+    ) {
+        assert!(rays.len() == t_max.len() && rays.len() == hits.len());
+        if self.stock_bvh {
+            for ((ray, &t_max), hit) in rays.iter().zip(t_max).zip(hits.iter_mut()) {
+                *hit = self.intersect(ray, t_max);
+            }
+            return;
+        }
+        let MeshCastScratch { casts, found, t0 } = scratch;
+        casts.clear();
+        t0.clear();
+        for (ray, &t_max) in rays.iter().zip(t_max) {
+            let (t, start) = Self::cast_start(ray);
+            casts.push(CastRay {
+                origin: start,
+                dir: ray.dir,
+                inv: Vec3::zeros(),
+                t_max: t_max - t,
+            });
+            t0.push(t);
+        }
+        found.clear();
+        found.resize(rays.len(), None);
+        self.parry.cast_many(casts, found);
+        for (i, hit) in hits.iter_mut().enumerate() {
+            *hit = found[i].and_then(|(t_rel, tri)| self.hit(&rays[i], t0[i] + t_rel, tri));
+        }
+    }
+
+    /// The hit at `t` along `ray` on triangle `tri`: its point, side and normal.
+    #[inline]
+    fn hit(&self, ray: &Ray, t: f64, tri: u32) -> Option<MirrorHit> {
         if t <= T_EPSILON {
             return None;
         }

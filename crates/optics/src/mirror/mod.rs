@@ -14,7 +14,7 @@ mod tessellate;
 
 pub use crate::parry_adapter::MAX_TRIANGLE_FRAGMENTS;
 pub use cone::Cone;
-pub use mesh::{MeshError, MeshMirror, MeshNormals};
+pub use mesh::{MeshCastScratch, MeshError, MeshMirror, MeshNormals};
 pub use plane::PlaneMirror;
 pub use quadric::{Quadric, QuadricKind};
 pub use tessellate::TriangleSoup;
@@ -162,6 +162,18 @@ pub enum MirrorGeometry {
 }
 
 /// A mirror placed in the system frame.
+/// Buffers [`Mirror::intersect_many`] reuses between calls.
+#[derive(Clone, Debug, Default)]
+pub struct MirrorCastScratch {
+    local: Vec<Ray>,
+    near: Vec<Ray>,
+    near_t_max: Vec<f64>,
+    /// The hit each refinement is for, and its `back`.
+    near_of: Vec<(usize, f64)>,
+    refined: Vec<Option<MirrorHit>>,
+    mesh: MeshCastScratch,
+}
+
 #[derive(Clone, Debug)]
 pub struct Mirror {
     pub geometry: MirrorGeometry,
@@ -205,6 +217,13 @@ impl Mirror {
         }
     }
 
+    /// True when [`Self::intersect_many`] is faster than one [`Self::intersect`] a ray: a
+    /// mesh, whose casts it interleaves.
+    #[inline]
+    pub fn casts_in_batches(&self) -> bool {
+        matches!(self.geometry, MirrorGeometry::Mesh { .. })
+    }
+
     /// The analytic surface, or the one a mesh was tessellated from.
     pub fn reference_shape(&self) -> Option<&MirrorShape> {
         match &self.geometry {
@@ -219,14 +238,82 @@ impl Mirror {
         if self.identity_pose {
             return self.intersect_local(ray, t_max);
         }
-        let local = Ray::new(
+        let hit = self.intersect_local(&self.local_ray(ray), t_max)?;
+        Some(self.system_hit(hit))
+    }
+
+    /// [`Self::intersect`] of ray `i` of `rays` with its `t_max[i]` into `hits[i]`, for every
+    /// `i`: the same hits, a mesh's casts interleaved ([`MeshMirror::intersect_many`]).
+    /// `scratch` is reused between calls.
+    pub fn intersect_many(
+        &self,
+        rays: &[Ray],
+        t_max: &[f64],
+        hits: &mut [Option<MirrorHit>],
+        scratch: &mut MirrorCastScratch,
+    ) {
+        assert!(rays.len() == t_max.len() && rays.len() == hits.len());
+        let MirrorGeometry::Mesh { mesh, .. } = &self.geometry else {
+            for ((ray, &t_max), hit) in rays.iter().zip(t_max).zip(hits.iter_mut()) {
+                *hit = self.intersect(ray, t_max);
+            }
+            return;
+        };
+        let local = if self.identity_pose {
+            rays
+        } else {
+            scratch.local.clear();
+            scratch.local.extend(rays.iter().map(|r| self.local_ray(r)));
+            &scratch.local[..]
+        };
+        mesh.intersect_many(local, t_max, hits, &mut scratch.mesh);
+        // The refinements (`Self::refine`), batched too.
+        let MirrorCastScratch {
+            near,
+            near_t_max,
+            near_of,
+            refined,
+            mesh: mesh_scratch,
+            ..
+        } = scratch;
+        near.clear();
+        near_t_max.clear();
+        near_of.clear();
+        for (i, (ray, hit)) in local.iter().zip(hits.iter()).enumerate() {
+            if let Some((ray, back)) = hit.as_ref().and_then(|h| Self::refinement(ray, h)) {
+                near.push(ray);
+                near_t_max.push(2.0 * back);
+                near_of.push((i, back));
+            }
+        }
+        refined.clear();
+        refined.resize(near.len(), None);
+        mesh.intersect_many(near, near_t_max, refined, mesh_scratch);
+        for (&(i, back), refined) in near_of.iter().zip(refined.iter()) {
+            hits[i] = hits[i].map(|hit| Self::refined(hit, back, *refined));
+        }
+        if !self.identity_pose {
+            for hit in hits.iter_mut() {
+                *hit = hit.map(|h| self.system_hit(h));
+            }
+        }
+    }
+
+    /// A system-frame ray in the mirror's local frame.
+    #[inline]
+    fn local_ray(&self, ray: &Ray) -> Ray {
+        Ray::new(
             self.mirror_from_system
                 .transform_point(&ray.origin.into())
                 .coords,
             self.mirror_from_system.transform_vector(&ray.dir),
-        );
-        let hit = self.intersect_local(&local, t_max)?;
-        Some(MirrorHit {
+        )
+    }
+
+    /// A local-frame hit in the system frame.
+    #[inline]
+    fn system_hit(&self, hit: MirrorHit) -> MirrorHit {
+        MirrorHit {
             t: hit.t,
             point: self
                 .system_from_mirror
@@ -234,29 +321,53 @@ impl Mirror {
                 .coords,
             normal: self.system_from_mirror.transform_vector(&hit.normal),
             side: hit.side,
-        })
+        }
     }
 
     #[inline]
     fn intersect_local(&self, ray: &Ray, t_max: f64) -> Option<MirrorHit> {
         let hit = self.intersect_geometry(ray, t_max)?;
-        // A ray from far away (a world point metres off) computes its hit point with an
-        // absolute error of the order of ulp(t |d|), up to 1e-8 mm at 100 km, enough for
-        // the reflected ray to "re-hit" the surface it leaves. Re-solving from a point
-        // REFINE_BACKOFF_MM before the hit puts the point on the surface to round-off of
-        // the mirror's own scale.
-        let travel = hit.t * ray.dir.norm();
-        if travel > REFINE_DISTANCE_MM {
-            let back = REFINE_BACKOFF_MM / ray.dir.norm();
-            let near = Ray::new(ray.at(hit.t - back), ray.dir);
-            if let Some(refined) = self.intersect_geometry(&near, 2.0 * back) {
-                return Some(MirrorHit {
-                    t: hit.t - back + refined.t,
-                    ..refined
-                });
+        Some(self.refine(ray, hit))
+    }
+
+    /// `hit`, the nearest hit of the local-frame `ray`, re-solved near the surface when the
+    /// ray came from far away ([`Self::refinement`]).
+    #[inline]
+    fn refine(&self, ray: &Ray, hit: MirrorHit) -> MirrorHit {
+        match Self::refinement(ray, &hit) {
+            Some((near, back)) => {
+                Self::refined(hit, back, self.intersect_geometry(&near, 2.0 * back))
             }
+            None => hit,
         }
-        Some(hit)
+    }
+
+    /// Where the hit of a ray from far away is re-solved: the ray from `back` before the
+    /// hit, to be cast up to `2 back`, or `None` for a ray from nearby. A ray from far away
+    /// (a world point metres off) computes its hit point with an absolute error of the
+    /// order of ulp(t |d|), up to 1e-8 mm at 100 km, enough for the reflected ray to
+    /// "re-hit" the surface it leaves. Re-solving from a point REFINE_BACKOFF_MM before the
+    /// hit puts the point on the surface to round-off of the mirror's own scale.
+    #[inline]
+    fn refinement(ray: &Ray, hit: &MirrorHit) -> Option<(Ray, f64)> {
+        let travel = hit.t * ray.dir.norm();
+        (travel > REFINE_DISTANCE_MM).then(|| {
+            let back = REFINE_BACKOFF_MM / ray.dir.norm();
+            (Ray::new(ray.at(hit.t - back), ray.dir), back)
+        })
+    }
+
+    /// `hit` after its [`Self::refinement`] from `back` before it found `refined` (the
+    /// hit as it was if that found nothing).
+    #[inline]
+    fn refined(hit: MirrorHit, back: f64, refined: Option<MirrorHit>) -> MirrorHit {
+        match refined {
+            Some(refined) => MirrorHit {
+                t: hit.t - back + refined.t,
+                ..refined
+            },
+            None => hit,
+        }
     }
 
     #[inline]
