@@ -154,7 +154,7 @@ impl Avx2 {
 
 /// The 256-bit instructions on 4 lanes (`N == 4`; any other `N` takes the portable loops).
 /// The workspace's second of four `unsafe`s (after `ConeChain::run`'s call of its AVX2 copy;
-/// the others are `Cmj::sample_lanes` and `ParryMesh::cast_on`).
+/// the others are `Cmj::sample_lanes` and `ParryMesh::cast_on` with `cast_many`).
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod avx {

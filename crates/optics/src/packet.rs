@@ -628,8 +628,9 @@ impl ConeChain {
         #[cfg(target_arch = "x86_64")]
         if let Some(avx2) = Avx2::detect() {
             // One of the workspace's four `unsafe`s (the others: the `avx` module of
-            // `lanes.rs`, `ParryMesh::cast_on`, and `Cmj::sample_lanes` in katoptra-trace):
-            // calling a function compiled for CPU features the baseline target lacks.
+            // `lanes.rs`, `ParryMesh::cast_on` and `cast_many`, and `Cmj::sample_lanes` in
+            // katoptra-trace): calling a function compiled for CPU features the baseline
+            // target lacks.
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.
             unsafe {

@@ -814,9 +814,10 @@ impl ParryMesh {
         }
         #[cfg(target_arch = "x86_64")]
         if avx2 && let Some(token) = crate::lanes::Avx2::detect() {
-            // The workspace's fourth `unsafe` (after `ConeChain::run`, the `avx` module of
-            // `lanes.rs` and `Cmj::sample_lanes`): calling a function compiled for CPU
-            // features the baseline target lacks.
+            // The workspace's fourth place with `unsafe` (after `ConeChain::run`, the `avx`
+            // module of `lanes.rs` and `Cmj::sample_lanes`; `Self::cast_many` is its
+            // other call): calling a function compiled for CPU features the baseline
+            // target lacks.
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.
             return unsafe { self.wide.cast_avx2(token, tris, ray, t_max) };
@@ -834,6 +835,7 @@ impl ParryMesh {
         let tris = &self.tris[..];
         #[cfg(target_arch = "x86_64")]
         if let Some(token) = crate::lanes::Avx2::detect() {
+            // The fourth place's other call (see `Self::cast_on`).
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.
             return unsafe { self.wide.cast_stream_avx2(token, tris, rays, hits) };

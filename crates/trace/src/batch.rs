@@ -4,7 +4,9 @@
 //! hands back. Either way each ray gets bit for bit what [`forward_fate`] gives it.
 
 use crate::fate::{BlockReason, Fate};
-use crate::path::{PathEnd, Walk, forward_fate, forward_fate_of, forward_segment_end};
+use crate::path::{
+    PathEnd, Walk, forward_fate, forward_fate_handed_back, forward_fate_of, forward_segment_end,
+};
 use katoptra_optics::mirror::MirrorCastScratch;
 use katoptra_optics::packet::{ChainOutput, ChainStatus, ConeChain, RaySlices};
 use katoptra_optics::{MirrorHit, Ray, Rig, SensorHit, Vec2, Vec3};
@@ -273,7 +275,7 @@ impl<'a> ForwardBatch<'a> {
                 }
                 ChainStatus::Stop => (Fate::Blocked(BlockReason::Stop), None, 0.0),
                 ChainStatus::LensRim => (Fate::Blocked(BlockReason::LensRim), None, 0.0),
-                ChainStatus::Fallback => forward_fate(rig, rays.ray(i)),
+                ChainStatus::Fallback => forward_fate_handed_back(rig, rays.ray(i)),
             };
             f(i, fate, hit, throughput);
         }

@@ -20,7 +20,7 @@
 use crate::CHUNK_RAYS;
 use crate::batch::{ForwardWave, RayBuffer};
 use crate::fate::{Fate, PathClass};
-use crate::path::forward_fate;
+use crate::path::forward_fate_handed_back;
 use crate::rng::{Stream, chunk_rng};
 use katoptra_optics::math::reflect;
 use katoptra_optics::mirror::{Cone, MeshMirror, MeshNormals};
@@ -254,7 +254,7 @@ pub fn trace_range_packet(
             s.ghost += refl & ghost;
             s.direct += refl & (1 - ghost);
         } else if status == ChainStatus::Fallback as u8 {
-            let (fate, hit, _) = forward_fate(rig, bundle.ray(range.start + i));
+            let (fate, hit, _) = forward_fate_handed_back(rig, bundle.ray(range.start + i));
             let mut one = ChainSummary::default();
             one.add(fate, hit.map(|h| h.pixel));
             one.rays = 0;

@@ -162,6 +162,15 @@ pub fn forward_fate(rig: &Rig, ray: Ray) -> (Fate, Option<SensorHit>, f64) {
     forward_fate_of(rig, forward_path(rig, ray))
 }
 
+/// [`forward_fate`], kept out of line, for the few rays a fast path hands back
+/// (`ChainStatus::Fallback`): inlined into the fast path's loop, the general path's code
+/// made that loop 15 % slower (docs/performance.md, "Changes measured").
+#[cold]
+#[inline(never)]
+pub fn forward_fate_handed_back(rig: &Rig, ray: Ray) -> (Fate, Option<SensorHit>, f64) {
+    forward_fate(rig, ray)
+}
+
 /// [`forward_fate`] of a forward path that ended as `end`: the camera's verdict on it.
 #[inline]
 pub(crate) fn forward_fate_of(rig: &Rig, end: PathEnd) -> (Fate, Option<SensorHit>, f64) {

@@ -617,8 +617,9 @@ impl Cmj {
         #[cfg(target_arch = "x86_64")]
         if katoptra_optics::lanes::Avx2::detect().is_some() {
             // The workspace's third of four `unsafe`s (the others: `ConeChain::run`, the
-            // `avx` module of katoptra-optics' `lanes.rs`, `ParryMesh::cast_on`): calling a
-            // function compiled for a CPU feature the baseline target lacks.
+            // `avx` module of katoptra-optics' `lanes.rs`, `ParryMesh::cast_on` and
+            // `cast_many`): calling a function compiled for a CPU feature the baseline
+            // target lacks.
             #[allow(unsafe_code)]
             // SAFETY: the CPU has AVX2: `Avx2::detect` found it just above.
             unsafe {

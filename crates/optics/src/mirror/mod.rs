@@ -267,7 +267,7 @@ impl Mirror {
             &scratch.local[..]
         };
         mesh.intersect_many(local, t_max, hits, &mut scratch.mesh);
-        // The refinements (`Self::refine`), batched too.
+        // The refinements (`Self::intersect_local`'s), batched too.
         let MirrorCastScratch {
             near,
             near_t_max,
@@ -290,7 +290,9 @@ impl Mirror {
         refined.resize(near.len(), None);
         mesh.intersect_many(near, near_t_max, refined, mesh_scratch);
         for (&(i, back), refined) in near_of.iter().zip(refined.iter()) {
-            hits[i] = hits[i].map(|hit| Self::refined(hit, back, *refined));
+            if let (Some(hit), Some(refined)) = (&mut hits[i], refined) {
+                *hit = Self::refined(hit, back, *refined);
+            }
         }
         if !self.identity_pose {
             for hit in hits.iter_mut() {
@@ -327,19 +329,12 @@ impl Mirror {
     #[inline]
     fn intersect_local(&self, ray: &Ray, t_max: f64) -> Option<MirrorHit> {
         let hit = self.intersect_geometry(ray, t_max)?;
-        Some(self.refine(ray, hit))
-    }
-
-    /// `hit`, the nearest hit of the local-frame `ray`, re-solved near the surface when the
-    /// ray came from far away ([`Self::refinement`]).
-    #[inline]
-    fn refine(&self, ray: &Ray, hit: MirrorHit) -> MirrorHit {
-        match Self::refinement(ray, &hit) {
-            Some((near, back)) => {
-                Self::refined(hit, back, self.intersect_geometry(&near, 2.0 * back))
-            }
-            None => hit,
+        if let Some((near, back)) = Self::refinement(ray, &hit)
+            && let Some(refined) = self.intersect_geometry(&near, 2.0 * back)
+        {
+            return Some(Self::refined(&hit, back, refined));
         }
+        Some(hit)
     }
 
     /// Where the hit of a ray from far away is re-solved: the ray from `back` before the
@@ -348,7 +343,7 @@ impl Mirror {
     /// order of ulp(t |d|), up to 1e-8 mm at 100 km, enough for the reflected ray to
     /// "re-hit" the surface it leaves. Re-solving from a point REFINE_BACKOFF_MM before the
     /// hit puts the point on the surface to round-off of the mirror's own scale.
-    #[inline]
+    #[inline(always)]
     fn refinement(ray: &Ray, hit: &MirrorHit) -> Option<(Ray, f64)> {
         let travel = hit.t * ray.dir.norm();
         (travel > REFINE_DISTANCE_MM).then(|| {
@@ -357,16 +352,12 @@ impl Mirror {
         })
     }
 
-    /// `hit` after its [`Self::refinement`] from `back` before it found `refined` (the
-    /// hit as it was if that found nothing).
-    #[inline]
-    fn refined(hit: MirrorHit, back: f64, refined: Option<MirrorHit>) -> MirrorHit {
-        match refined {
-            Some(refined) => MirrorHit {
-                t: hit.t - back + refined.t,
-                ..refined
-            },
-            None => hit,
+    /// `hit` after its [`Self::refinement`] from `back` before it found `refined`.
+    #[inline(always)]
+    fn refined(hit: &MirrorHit, back: f64, refined: MirrorHit) -> MirrorHit {
+        MirrorHit {
+            t: hit.t - back + refined.t,
+            ..refined
         }
     }
 
