@@ -110,9 +110,9 @@ impl RayBuffer {
 /// The general forward path ([`forward_fate`]) for many rays at once: on a rig whose
 /// mirror casts in batches (a mesh, `Mirror::casts_in_batches`), every ray still going
 /// asks its segment's mirror query in one `Mirror::intersect_many` call, so that the mesh
-/// casts of different rays interleave (their cache misses overlap); each path then takes
-/// its hit by the one-ray loop's own rule (`Walk::advance`). Other rigs: one
-/// [`forward_fate`] a ray. Either way each ray gets bit for bit what [`forward_fate`]
+/// casts of different rays interleave (one ray's wait overlaps the others' work); each
+/// path then takes its hit by the one-ray loop's own rule (`Walk::advance`). Other rigs:
+/// one [`forward_fate`] a ray. Either way each ray gets bit for bit what [`forward_fate`]
 /// gives it. The buffers are kept between calls.
 #[derive(Clone, Debug, Default)]
 pub struct ForwardWave {

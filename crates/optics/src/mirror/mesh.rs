@@ -228,7 +228,8 @@ impl MeshMirror {
 
     /// [`Self::intersect`] of ray `i` of `rays` with its `t_max[i]` into `hits[i]`, for every
     /// `i`: the same hits, the mesh casts interleaved (several rays' walks through the BVH
-    /// at once, so that their cache misses overlap). `scratch` is reused between calls.
+    /// in turn, so that one ray's wait for a node overlaps the others' work). `scratch` is
+    /// reused between calls.
     pub fn intersect_many(
         &self,
         rays: &[Ray],

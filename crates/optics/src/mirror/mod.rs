@@ -161,7 +161,6 @@ pub enum MirrorGeometry {
     },
 }
 
-/// A mirror placed in the system frame.
 /// Buffers [`Mirror::intersect_many`] reuses between calls.
 #[derive(Clone, Debug, Default)]
 pub struct MirrorCastScratch {
@@ -174,6 +173,7 @@ pub struct MirrorCastScratch {
     mesh: MeshCastScratch,
 }
 
+/// A mirror placed in the system frame.
 #[derive(Clone, Debug)]
 pub struct Mirror {
     pub geometry: MirrorGeometry,
