@@ -541,12 +541,14 @@ impl WideBvh {
         self.cast_stream::<true, _>(token, tris, rays, hits);
     }
 
-    /// [`Self::cast`] of every ray of `rays` (each with a finite `inv`) into `hits`, the
-    /// same hit for each, [`STREAM`] traversals interleaved: one node of each in turn, the
-    /// next node of each asked for from memory as soon as it is known, so that the cache
-    /// misses of one ray's walk overlap the work on the others (the latency hiding of
-    /// interleaved traversal: Wald, Benthin and Boulos 2008, cited at [`WideBvh`]; the
-    /// rays stay independent, each with its own stack and best hit).
+    /// [`Self::cast`] of every ray of `rays` into `hits`, the same hit for each, [`STREAM`]
+    /// traversals interleaved: one node of each in turn, the next node of each asked for
+    /// from memory as soon as it is known, so that one ray's wait (for its node, or on its
+    /// own chain of tests) overlaps the work on the others. This is group prefetching of
+    /// independent pointer-chasing lookups (Chen, Ailamaki, Gibbons and Mowry, "Improving
+    /// Hash Join Performance through Prefetching", ICDE 2004) applied to BVH walks; the rays
+    /// stay independent, each with its own stack and best hit. Rays with an infinite `inv`
+    /// component are cast one at a time ([`Self::cast`] without `FINITE`) as they come.
     #[inline(always)]
     fn cast_stream<const FINITE: bool, I: Isa>(
         &self,
