@@ -5,10 +5,10 @@
 
 use crate::CHUNK_RAYS;
 use crate::fate::{Fate, FateCounts};
-use crate::path::{PathEnd, backward_path, camera_reject_fate};
+use crate::path::{BackwardWave, PathEnd, backward_path, camera_reject_fate};
 use crate::rng::{Stream, chunk_rng};
 use katoptra_optics::sampling::concentric_disk;
-use katoptra_optics::{Ray, Rig, Vec2};
+use katoptra_optics::{CameraReject, Ray, Rig, Vec2};
 use rand::RngExt;
 use rayon::prelude::*;
 
@@ -58,30 +58,44 @@ pub fn trace_pupil_sample(
     image_offset_mm: Vec2,
 ) -> FootprintSample {
     match rig.camera.pupil_ray(pixel, stop_unit) {
-        Ok(ray) => {
-            let end = backward_path(rig, ray);
-            let fate = end.fate(image_offset_mm);
-            match end {
-                PathEnd::Leaves {
-                    ray, throughput, ..
-                } => FootprintSample {
-                    fate,
-                    world_ray: ray,
-                    throughput,
-                },
-                _ => FootprintSample {
-                    fate,
-                    world_ray: ray,
-                    throughput: 0.0,
-                },
-            }
-        }
-        Err(reject) => FootprintSample {
-            fate: camera_reject_fate(reject),
-            ..FootprintSample::NO_RAY
+        Ok(ray) => traced_sample(ray, backward_path(rig, ray), image_offset_mm),
+        Err(reject) => rejected_sample(reject),
+    }
+}
+
+/// The sample of the pupil ray `ray` whose backward path ended as `end`.
+#[inline]
+fn traced_sample(ray: Ray, end: PathEnd, image_offset_mm: Vec2) -> FootprintSample {
+    let fate = end.fate(image_offset_mm);
+    match end {
+        PathEnd::Leaves {
+            ray, throughput, ..
+        } => FootprintSample {
+            fate,
+            world_ray: ray,
+            throughput,
+        },
+        _ => FootprintSample {
+            fate,
+            world_ray: ray,
+            throughput: 0.0,
         },
     }
 }
+
+/// The sample of a pupil ray the camera rejects.
+#[inline]
+fn rejected_sample(reject: CameraReject) -> FootprintSample {
+    FootprintSample {
+        fate: camera_reject_fate(reject),
+        ..FootprintSample::NO_RAY
+    }
+}
+
+/// Pupil samples a footprint chunk traces together on a rig whose mirror casts in batches
+/// ([`BackwardWave`]): enough for the interleaved casts to fill their streams, few enough
+/// for the paths' state to stay in the L1 cache.
+const WAVE_SAMPLES: usize = 64;
 
 /// Traces `rays` backward rays from a (fractional) pixel position, uniform over the pupil.
 pub fn trace_footprint(rig: &Rig, pixel: Vec2, rays: u64, seed: u64) -> FootprintTrace {
@@ -117,13 +131,22 @@ pub fn trace_footprint_into(
     let chunk_counts: Vec<FateCounts> = samples
         .par_chunks_mut(CHUNK_RAYS as usize)
         .enumerate()
-        .map(|(chunk, out)| {
+        // Each worker keeps one wave's buffers for all its chunks (the results do not
+        // depend on which chunks share them).
+        .map_init(BackwardWave::default, |wave, (chunk, out)| {
             let mut rng = chunk_rng(seed, Stream::Footprint, chunk as u64);
             let mut counts = FateCounts::default();
-            for slot in out {
-                let q = concentric_disk(Vec2::new(rng.random::<f64>(), rng.random::<f64>()));
-                *slot = trace_pupil_sample(rig, pixel, q, image_offset_mm);
-                counts.add(slot.fate, slot.throughput);
+            if rig.mirror.casts_in_batches() {
+                trace_in_waves(rig, pixel, image_offset_mm, &mut rng, wave, out);
+                for slot in out.iter() {
+                    counts.add(slot.fate, slot.throughput);
+                }
+            } else {
+                for slot in out {
+                    let q = concentric_disk(Vec2::new(rng.random::<f64>(), rng.random::<f64>()));
+                    *slot = trace_pupil_sample(rig, pixel, q, image_offset_mm);
+                    counts.add(slot.fate, slot.throughput);
+                }
             }
             counts
         })
@@ -136,4 +159,29 @@ pub fn trace_footprint_into(
     out.image_azimuth = image_azimuth;
     out.rays_traced = rays;
     out.counts = counts;
+}
+
+/// Fills `out` as the one-sample loop of [`trace_footprint_into`] does, the same stop samples
+/// from `rng` in the same order, their paths traced [`WAVE_SAMPLES`] at a time through
+/// `wave` (a rig whose mirror casts in batches).
+fn trace_in_waves(
+    rig: &Rig,
+    pixel: Vec2,
+    image_offset_mm: Vec2,
+    rng: &mut impl RngExt,
+    wave: &mut BackwardWave,
+    out: &mut [FootprintSample],
+) {
+    let mut stops = [Vec2::zeros(); WAVE_SAMPLES];
+    for block in out.chunks_mut(WAVE_SAMPLES) {
+        let stops = &mut stops[..block.len()];
+        stops.fill_with(|| concentric_disk(Vec2::new(rng.random::<f64>(), rng.random::<f64>())));
+        let pupil_rays = stops.iter().map(|&q| rig.camera.pupil_ray(pixel, q));
+        wave.trace(rig, pupil_rays, |j, traced| {
+            block[j] = match traced {
+                Ok((ray, end)) => traced_sample(ray, end, image_offset_mm),
+                Err(reject) => rejected_sample(reject),
+            };
+        });
+    }
 }

@@ -4,12 +4,9 @@
 //! hands back. Either way each ray gets bit for bit what [`forward_fate`] gives it.
 
 use crate::fate::{BlockReason, Fate};
-use crate::path::{
-    PathEnd, Walk, forward_fate, forward_fate_handed_back, forward_fate_of, forward_segment_end,
-};
-use katoptra_optics::mirror::MirrorCastScratch;
+use crate::path::{PathWave, forward_fate, forward_fate_handed_back, forward_fate_of};
 use katoptra_optics::packet::{ChainOutput, ChainStatus, ConeChain, RaySlices};
-use katoptra_optics::{MirrorHit, Ray, Rig, SensorHit, Vec2, Vec3};
+use katoptra_optics::{Ray, Rig, SensorHit, Vec2, Vec3};
 
 /// Rays in structure-of-arrays form, reusable (clearing keeps the allocations).
 #[derive(Clone, Debug, Default)]
@@ -108,21 +105,13 @@ impl RayBuffer {
 }
 
 /// The general forward path ([`forward_fate`]) for many rays at once: on a rig whose
-/// mirror casts in batches (a mesh, `Mirror::casts_in_batches`), every ray still going
-/// asks its segment's mirror query in one `Mirror::intersect_many` call, so that the mesh
-/// casts of different rays interleave (one ray's wait overlaps the others' work); each
-/// path then takes its hit by the one-ray loop's own rule (`Walk::advance`). Other rigs:
-/// one [`forward_fate`] a ray. Either way each ray gets bit for bit what [`forward_fate`]
-/// gives it. The buffers are kept between calls.
+/// mirror casts in batches (a mesh, `Mirror::casts_in_batches`), the paths go through a
+/// [`PathWave`], their mesh casts interleaved; other rigs: one [`forward_fate`] a ray.
+/// Either way each ray gets bit for bit what [`forward_fate`] gives it. The buffers are
+/// kept between calls.
 #[derive(Clone, Debug, Default)]
 pub struct ForwardWave {
-    walks: Vec<Walk>,
-    ends: Vec<PathEnd>,
-    going: Vec<usize>,
-    rays: Vec<Ray>,
-    t_end: Vec<f64>,
-    hits: Vec<Option<MirrorHit>>,
-    scratch: MirrorCastScratch,
+    paths: PathWave,
 }
 
 impl ForwardWave {
@@ -142,56 +131,7 @@ impl ForwardWave {
             }
             return;
         }
-        let Self {
-            walks,
-            ends,
-            going,
-            rays,
-            t_end,
-            hits,
-            scratch,
-        } = self;
-        walks.clear();
-        walks.extend((0..n).map(|i| Walk::new(ray(i))));
-        // Every path ends (a reflection count bound), so every slot is overwritten.
-        ends.clear();
-        ends.resize(n, PathEnd::Missed);
-        going.clear();
-        going.extend(0..n);
-        while !going.is_empty() {
-            rays.clear();
-            t_end.clear();
-            for w in going
-                .iter()
-                .map(|&i| &walks[i])
-                .filter(|w| w.tests_mirror(rig))
-            {
-                rays.push(*w.ray());
-                t_end.push(forward_segment_end(rig, w.ray()));
-            }
-            hits.clear();
-            hits.resize(rays.len(), None);
-            rig.mirror.intersect_many(rays, t_end, hits, scratch);
-            let mut mirror_hits = hits.iter();
-            going.retain(|&i| {
-                let w = &mut walks[i];
-                let t_end = forward_segment_end(rig, w.ray());
-                // The query `next_hit` makes, the mirror's part from the batch.
-                let hit = if w.tests_mirror(rig) {
-                    let mirror_hit = mirror_hits.next().copied().flatten();
-                    rig.nearest_hit_given(w.ray(), t_end, mirror_hit)
-                } else {
-                    rig.nearest_occluder_hit(w.ray(), t_end)
-                };
-                match w.advance(rig, hit, t_end, true) {
-                    Some(end) => {
-                        ends[i] = end;
-                        false
-                    }
-                    None => true,
-                }
-            });
-        }
+        let ends = self.paths.forward_paths(rig, (0..n).map(ray));
         for (i, end) in ends.iter().enumerate() {
             let (fate, hit, throughput) = forward_fate_of(rig, *end);
             f(i, fate, hit, throughput);

@@ -6,7 +6,8 @@
 
 use crate::fate::{BlockReason, Fate};
 use katoptra_optics::math::reflect;
-use katoptra_optics::{Ray, Rig, SceneHit, SensorHit, SurfaceSide, Vec2};
+use katoptra_optics::mirror::MirrorCastScratch;
+use katoptra_optics::{CameraReject, MirrorHit, Ray, Rig, SceneHit, SensorHit, SurfaceSide, Vec2};
 
 /// Reflections after which a path is abandoned (counted as missed). Convex mirrors reflect
 /// a ray at most once (and are not tested again after it: [`next_hit`]); the bound only
@@ -47,7 +48,7 @@ pub enum PathEnd {
 /// One path's state in [`walk`]'s loop: the current segment's ray (system frame) and what
 /// the path has met so far.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Walk {
+struct Walk {
     ray: Ray,
     throughput: f64,
     reflections: u32,
@@ -56,7 +57,7 @@ pub(crate) struct Walk {
 
 impl Walk {
     #[inline]
-    pub(crate) fn new(ray: Ray) -> Self {
+    fn new(ray: Ray) -> Self {
         Self {
             ray,
             throughput: 1.0,
@@ -67,14 +68,14 @@ impl Walk {
 
     /// The current segment.
     #[inline]
-    pub(crate) fn ray(&self) -> &Ray {
+    fn ray(&self) -> &Ray {
         &self.ray
     }
 
     /// Whether the current segment's nearest-hit query includes the mirror ([`next_hit`]):
     /// not after a reflection off a mirror that reflects at most once.
     #[inline]
-    pub(crate) fn tests_mirror(&self, rig: &Rig) -> bool {
+    fn tests_mirror(&self, rig: &Rig) -> bool {
         self.reflections == 0 || !rig.mirror.reflects_at_most_once()
     }
 
@@ -82,7 +83,7 @@ impl Walk {
     /// path's end, or `None` with the next segment set up (a reflection). With
     /// `must_reach_end`, a segment without an end that meets nothing is a miss.
     #[inline(always)]
-    pub(crate) fn advance(
+    fn advance(
         &mut self,
         rig: &Rig,
         hit: Option<SceneHit>,
@@ -135,11 +136,144 @@ fn walk(rig: &Rig, ray: Ray, segment_end: impl Fn(&Ray) -> f64, must_reach_end: 
     }
 }
 
+/// [`walk`] for many paths at once: every path still going asks its segment's mirror query
+/// in one `Mirror::intersect_many` call, so that on a rig whose mirror casts in batches (a
+/// mesh, `Mirror::casts_in_batches`) the casts of different paths interleave (one ray's
+/// wait for a BVH node overlaps the others' work); each path then takes its hit by the
+/// one-path loop's own rule (`Walk::advance`), so it ends bit for bit where [`walk`] ends
+/// it. The buffers are kept between calls.
+#[derive(Clone, Debug, Default)]
+pub struct PathWave {
+    walks: Vec<Walk>,
+    ends: Vec<PathEnd>,
+    going: Vec<usize>,
+    rays: Vec<Ray>,
+    t_end: Vec<f64>,
+    hits: Vec<Option<MirrorHit>>,
+    scratch: MirrorCastScratch,
+}
+
+impl PathWave {
+    /// [`forward_path`] of every ray of `rays`, in order.
+    pub fn forward_paths(&mut self, rig: &Rig, rays: impl IntoIterator<Item = Ray>) -> &[PathEnd] {
+        self.walk(rig, rays, |ray| forward_segment_end(rig, ray), true)
+    }
+
+    /// [`backward_path`] of every ray of `rays`, in order.
+    pub fn backward_paths(&mut self, rig: &Rig, rays: impl IntoIterator<Item = Ray>) -> &[PathEnd] {
+        self.walk(rig, rays, |_| f64::INFINITY, false)
+    }
+
+    fn walk(
+        &mut self,
+        rig: &Rig,
+        rays: impl IntoIterator<Item = Ray>,
+        segment_end: impl Fn(&Ray) -> f64,
+        must_reach_end: bool,
+    ) -> &[PathEnd] {
+        let Self {
+            walks,
+            ends,
+            going,
+            rays: segments,
+            t_end,
+            hits,
+            scratch,
+        } = self;
+        walks.clear();
+        walks.extend(rays.into_iter().map(Walk::new));
+        let n = walks.len();
+        // Every path ends (a reflection count bound), so every slot is overwritten.
+        ends.clear();
+        ends.resize(n, PathEnd::Missed);
+        going.clear();
+        going.extend(0..n);
+        while !going.is_empty() {
+            segments.clear();
+            t_end.clear();
+            for w in going
+                .iter()
+                .map(|&i| &walks[i])
+                .filter(|w| w.tests_mirror(rig))
+            {
+                segments.push(*w.ray());
+                t_end.push(segment_end(w.ray()));
+            }
+            hits.clear();
+            hits.resize(segments.len(), None);
+            rig.mirror.intersect_many(segments, t_end, hits, scratch);
+            let mut mirror_hits = hits.iter();
+            going.retain(|&i| {
+                let w = &mut walks[i];
+                let t_end = segment_end(w.ray());
+                // The query `next_hit` makes, the mirror's part from the batch.
+                let hit = if w.tests_mirror(rig) {
+                    let mirror_hit = mirror_hits.next().copied().flatten();
+                    rig.nearest_hit_given(w.ray(), t_end, mirror_hit)
+                } else {
+                    rig.nearest_occluder_hit(w.ray(), t_end)
+                };
+                match w.advance(rig, hit, t_end, must_reach_end) {
+                    Some(end) => {
+                        ends[i] = end;
+                        false
+                    }
+                    None => true,
+                }
+            });
+        }
+        ends
+    }
+}
+
+/// Backward paths of many pupil rays at once (`Camera::pupil_ray`'s results): through a
+/// [`PathWave`] on a rig whose mirror casts in batches, one [`backward_path`] a ray on other
+/// rigs, the same bits either way. The buffers are kept between calls; on other rigs none
+/// is used.
+#[derive(Clone, Debug, Default)]
+pub struct BackwardWave {
+    pupil_rays: Vec<Result<Ray, CameraReject>>,
+    paths: PathWave,
+}
+
+impl BackwardWave {
+    /// Calls `f(j, result)` for every pupil ray `j` of `pupil_rays`, in order: the ray and
+    /// its [`backward_path`], or the camera's rejection.
+    pub fn trace(
+        &mut self,
+        rig: &Rig,
+        pupil_rays: impl IntoIterator<Item = Result<Ray, CameraReject>>,
+        mut f: impl FnMut(usize, Result<(Ray, PathEnd), CameraReject>),
+    ) {
+        if !rig.mirror.casts_in_batches() {
+            for (j, pupil_ray) in pupil_rays.into_iter().enumerate() {
+                f(j, pupil_ray.map(|ray| (ray, backward_path(rig, ray))));
+            }
+            return;
+        }
+        let Self {
+            pupil_rays: all,
+            paths,
+        } = self;
+        all.clear();
+        all.extend(pupil_rays);
+        let ends = paths.backward_paths(rig, all.iter().filter_map(|r| r.ok()));
+        let mut ends = ends.iter();
+        for (j, pupil_ray) in all.iter().enumerate() {
+            // One end per accepted ray, in order.
+            f(
+                j,
+                pupil_ray.map(|ray| (ray, *ends.next().expect("one end a ray"))),
+            );
+        }
+    }
+}
+
 /// Where a forward segment ends: where it crosses the lens plane heading for the camera
 /// (infinity: it does not), the quotient as a product with `1 / d_z`
 /// (docs/physics.md#camera, "Arithmetic").
 #[inline]
-pub(crate) fn forward_segment_end(rig: &Rig, ray: &Ray) -> f64 {
+fn forward_segment_end(rig: &Rig, ray: &Ray) -> f64 {
     let lens_z = rig.camera.lens_z_system;
     if ray.dir.z < 0.0 && ray.origin.z > lens_z {
         (lens_z - ray.origin.z) * (1.0 / ray.dir.z)
@@ -189,13 +323,13 @@ pub(crate) fn forward_fate_of(rig: &Rig, end: PathEnd) -> (Fate, Option<SensorHi
     }
 }
 
-pub(crate) fn camera_reject_fate(reject: katoptra_optics::CameraReject) -> Fate {
+pub(crate) fn camera_reject_fate(reject: CameraReject) -> Fate {
     match reject {
-        katoptra_optics::CameraReject::Missed => Fate::Missed,
-        katoptra_optics::CameraReject::Stop => Fate::Blocked(BlockReason::Stop),
-        katoptra_optics::CameraReject::LensRim => Fate::Blocked(BlockReason::LensRim),
+        CameraReject::Missed => Fate::Missed,
+        CameraReject::Stop => Fate::Blocked(BlockReason::Stop),
+        CameraReject::LensRim => Fate::Blocked(BlockReason::LensRim),
         // The sensor is finite: a ray that lands beside the pixel grid misses it.
-        katoptra_optics::CameraReject::OffSensor => Fate::Missed,
+        CameraReject::OffSensor => Fate::Missed,
     }
 }
 

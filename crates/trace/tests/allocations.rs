@@ -101,6 +101,11 @@ fn tracing_does_not_allocate_per_ray() {
     let (b1, _) = count(|| pool.install(|| trace_footprint(&analytic, pixel, 16_384, 1)));
     let (b2, _) = count(|| pool.install(|| trace_footprint(&analytic, pixel, 16_384 * 16, 1)));
     per_ray_bound(b1, b2, 16_384 * 15);
+    // On the mesh rig each chunk's paths go through the mirror a wave at a time, in buffers
+    // the chunk keeps.
+    let (m1, _) = count(|| pool.install(|| trace_footprint(&mesh, pixel, 16_384, 1)));
+    let (m2, _) = count(|| pool.install(|| trace_footprint(&mesh, pixel, 16_384 * 16, 1)));
+    per_ray_bound(m1, m2, 16_384 * 15);
     // Into a buffer of the right length, a footprint trace allocates only per chunk (the
     // chunk counts, rayon's bookkeeping), never the samples: 64 chunks, far fewer than one
     // allocation per 1,000 rays.

@@ -162,14 +162,10 @@ fn rigs_the_chain_does_not_cover_use_the_general_path() {
     assert!(!ForwardBatch::new(&mesh).is_vectorised());
 }
 
-/// On mesh rigs the general path asks every segment's mirror query for a whole batch at
-/// once (`ForwardWave`, the casts of different rays interleaved): every ray still gets
-/// bit for bit what the one-ray path gives it. Mesh cones with the lens at the tip (the
-/// benchmark's rig and bundle: about half the landings ghosts) and below it, in the
-/// identity pose and tilted and shifted (the casts in the mirror's frame), with an
-/// occluder that blocks some rays, and one batch reused for batches of other lengths.
-#[test]
-fn mesh_rigs_batch_their_casts_and_keep_the_one_ray_paths_bits() {
+/// Mesh rigs: the benchmark's (lens at the tip) and the prototype's with an occluder that
+/// blocks some rays, each also tilted and shifted (the casts in the mirror's frame), and
+/// the prototype's with the lens far below the tip.
+fn mesh_rigs() -> Vec<Rig> {
     use katoptra_optics::{Occluder, OccluderShape, Vec2};
     let tilted = |rig: &Rig| {
         let mut rig = rig.clone();
@@ -180,35 +176,46 @@ fn mesh_rigs_batch_their_casts_and_keep_the_one_ray_paths_bits() {
         rig.mirror = katoptra_optics::Mirror::new(rig.mirror.geometry.clone(), 0.9, pose);
         rig
     };
-    let with_occluder = |rig: &Rig| {
-        let mut rig = rig.clone();
-        rig.occluders.push(Occluder {
-            name: "post".into(),
-            shape: OccluderShape::Cylinder {
-                center: Vec2::new(20.0, 5.0),
-                radius: 6.0,
-                z_min: -30.0,
-                z_max: 60.0,
-            },
-        });
-        rig
-    };
-    let peer = katoptra_trace::bench::peer_mesh_rig(64, 8);
-    let proto = common::mesh_cone(
+    let mut proto = common::mesh_cone(
         &common::prototype(6.0, 11.0, 0.0, common::focus(1000.0)),
         96,
         12,
     );
-    let (mut landed, mut direct, mut ghost, mut blocked) = (0, 0, 0, 0);
-    for (k, rig) in [
+    proto.occluders.push(Occluder {
+        name: "post".into(),
+        shape: OccluderShape::Cylinder {
+            center: Vec2::new(20.0, 5.0),
+            radius: 6.0,
+            z_min: -30.0,
+            z_max: 60.0,
+        },
+    });
+    let peer = katoptra_trace::bench::peer_mesh_rig(64, 8);
+    // The lens 100 mm below the tip: the outer pixels see past the cone's rim.
+    let far = common::mesh_cone(
+        &common::prototype(100.0, 11.0, 0.0, common::focus(1000.0)),
+        96,
+        12,
+    );
+    vec![
         peer.clone(),
         tilted(&peer),
-        with_occluder(&proto),
+        proto.clone(),
         tilted(&proto),
+        far,
     ]
-    .iter()
-    .enumerate()
-    {
+}
+
+/// On mesh rigs the general path asks every segment's mirror query for a whole batch at
+/// once (`ForwardWave`, the casts of different rays interleaved): every ray still gets
+/// bit for bit what the one-ray path gives it. Mesh cones with the lens at the tip (the
+/// benchmark's rig and bundle: about half the landings ghosts) and below it, in the
+/// identity pose and tilted and shifted (the casts in the mirror's frame), with an
+/// occluder that blocks some rays, and one batch reused for batches of other lengths.
+#[test]
+fn mesh_rigs_batch_their_casts_and_keep_the_one_ray_paths_bits() {
+    let (mut landed, mut direct, mut ghost, mut blocked) = (0, 0, 0, 0);
+    for (k, rig) in mesh_rigs().iter().enumerate() {
         assert!(rig.mirror.casts_in_batches());
         let mut batch = ForwardBatch::new(rig);
         assert!(!batch.is_vectorised());
@@ -233,6 +240,90 @@ fn mesh_rigs_batch_their_casts_and_keep_the_one_ray_paths_bits() {
         landed > 4_000 && direct > 2_000 && ghost > 2_000 && blocked > 500,
         "too few rays of each kind: {landed} landed ({direct} direct, {ghost} ghost), {blocked} blocked"
     );
+}
+
+/// On mesh rigs the backward paths of a footprint chunk go through the mirror a wave at a
+/// time (`BackwardWave`, the casts interleaved): every sample is still bit for bit what the
+/// one-sample path (`trace_pupil_sample`) gives it, and the counts are the samples'. The
+/// footprints span two chunks, the second one partial, so the last waves are short; their
+/// stop samples are the chunk streams' (`rng::chunk_rng`, `Stream::Footprint`), drawn here
+/// as the footprint documents them.
+#[test]
+fn mesh_rigs_batch_their_backward_casts_and_keep_the_one_sample_bits() {
+    use katoptra_optics::Vec2;
+    use katoptra_optics::sampling::concentric_disk;
+    use katoptra_trace::backward::trace_pupil_sample;
+    use katoptra_trace::rng::{Stream, chunk_rng};
+    use katoptra_trace::{CHUNK_RAYS, FateCounts, PathClass, trace_footprint};
+
+    // Samples of each path class.
+    let mut classes = std::collections::HashMap::<PathClass, usize>::new();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+    for (k, rig) in mesh_rigs().iter().enumerate() {
+        assert!(rig.mirror.casts_in_batches());
+        let sensor = &rig.camera.sensor;
+        let random_pixel = |rng: &mut rand_pcg::Pcg64| {
+            Vec2::new(
+                -20.0 + (sensor.width_px as f64 + 40.0) * rng.random::<f64>(),
+                -20.0 + (sensor.height_px as f64 + 40.0) * rng.random::<f64>(),
+            )
+        };
+        // Footprints: the centre (the tip's ghost region), and random pixels.
+        let mut pixels = vec![sensor.principal_point_px + Vec2::new(3.0, -2.0)];
+        pixels.extend((0..5).map(|_| random_pixel(&mut rng)));
+        for (p, &pixel) in pixels.iter().enumerate() {
+            let rays = CHUNK_RAYS + 1_001;
+            let seed = 40 + p as u64;
+            let got = trace_footprint(rig, pixel, rays, seed);
+            let offset = sensor.image_offset_mm(pixel);
+            // The counts are summed per chunk and merged in chunk order.
+            let (mut counts, mut chunk_counts) = (FateCounts::default(), FateCounts::default());
+            let mut rng_chunk = chunk_rng(seed, Stream::Footprint, 0);
+            for (i, got) in got.samples.iter().enumerate() {
+                let (chunk, in_chunk) = (i as u64 / CHUNK_RAYS, i as u64 % CHUNK_RAYS);
+                if in_chunk == 0 && chunk > 0 {
+                    rng_chunk = chunk_rng(seed, Stream::Footprint, chunk);
+                    counts.merge(&chunk_counts);
+                    chunk_counts = FateCounts::default();
+                }
+                let q = concentric_disk(Vec2::new(
+                    rng_chunk.random::<f64>(),
+                    rng_chunk.random::<f64>(),
+                ));
+                let want = trace_pupil_sample(rig, pixel, q, offset);
+                assert_eq!(got.fate, want.fate, "rig {k}, pixel {pixel:?}, ray {i}");
+                assert_eq!(got.throughput.to_bits(), want.throughput.to_bits());
+                let bits = |r: &Ray| {
+                    [
+                        r.origin.x, r.origin.y, r.origin.z, r.dir.x, r.dir.y, r.dir.z,
+                    ]
+                    .map(f64::to_bits)
+                };
+                assert_eq!(
+                    bits(&got.world_ray),
+                    bits(&want.world_ray),
+                    "rig {k}, ray {i}"
+                );
+                chunk_counts.add(want.fate, want.throughput);
+                *classes.entry(got.fate.class()).or_default() += 1;
+            }
+            counts.merge(&chunk_counts);
+            assert_eq!(got.counts, counts, "rig {k}, pixel {pixel:?}");
+        }
+    }
+    // Every kind of sample a backward path can end in occurred (`Missed` only after
+    // `MAX_REFLECTIONS`, which a cone does not reach).
+    for class in [
+        PathClass::Direct,
+        PathClass::Ghost,
+        PathClass::Unreflected,
+        PathClass::Blocked,
+    ] {
+        assert!(
+            classes.get(&class).copied().unwrap_or(0) > 100,
+            "{class:?}: {classes:?}"
+        );
+    }
 }
 
 #[test]
