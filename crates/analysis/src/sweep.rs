@@ -5,7 +5,9 @@
 //!   slowest, the last fastest; point `index` has coordinates `(i_1, ..., i_k)` with
 //!   `index = ((i_1 n_2 + i_2) n_3 + i_3) ...`.
 //! - Each point applies the `--set` overrides, then the varied scene values (in axis order),
-//!   loads the scene through [`katoptra_scene::load_scene_str`], and evaluates the metrics
+//!   loads the scene through [`katoptra_scene::load_scene_str_with`] (a mesh mirror built
+//!   once for all the points that have the same one: [`katoptra_scene::MeshCache`], the
+//!   same mirror as a build of its own), and evaluates the metrics
 //!   ([`crate::metrics::evaluate`]) with its own seed [`point_seed`]`(seed, index)`, so a
 //!   point's row depends on the sweep and its index only: not on sharding or threads.
 //! - A shard `i/n` (0-based) runs the points with `index mod n = i`.
@@ -17,6 +19,7 @@ use crate::metrics::{
 };
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::{Vec2, Vec3};
+use katoptra_scene::MeshCache;
 use katoptra_scene::spec::RunSpec;
 use rayon::prelude::*;
 use serde::Deserialize;
@@ -25,6 +28,7 @@ use serde_json::{Map, Value, json};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The format tag of sweep files (both CSV and JSON).
@@ -537,6 +541,8 @@ pub struct Sweep {
     pub command: String,
     /// Problems that do not stop the sweep (unused flags, a path both set and varied).
     pub warnings: Vec<String>,
+    /// Mesh mirrors built for earlier points, shared by the points (and clones of the sweep).
+    meshes: Arc<MeshCache>,
 }
 
 /// One grid point's result.
@@ -940,6 +946,7 @@ pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
         base_run,
         command: canonical_command(input),
         warnings,
+        meshes: Arc::default(),
     })
 }
 
@@ -1015,6 +1022,12 @@ impl Sweep {
         }
     }
 
+    /// Mesh mirrors built for the points so far and kept for the next ones (at most
+    /// `katoptra_scene::MESH_CACHE_ENTRIES`).
+    pub fn cached_meshes(&self) -> usize {
+        self.meshes.len()
+    }
+
     /// Evaluates grid point `index`.
     pub fn run_point(&self, index: usize) -> Row {
         let values = self.grid.values(index);
@@ -1024,7 +1037,12 @@ impl Sweep {
                 overrides.push(format!("{}={}", axis.path, v.text()));
             }
         }
-        let loaded = katoptra_scene::load_scene_str(&self.scene_text, &self.base_dir, &overrides);
+        let loaded = katoptra_scene::load_scene_str_with(
+            &self.scene_text,
+            &self.base_dir,
+            &overrides,
+            &self.meshes,
+        );
         match loaded {
             Err(errors) => Row {
                 index,

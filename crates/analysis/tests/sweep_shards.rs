@@ -79,3 +79,48 @@ fn every_problem_is_reported_before_running() {
     );
     assert_eq!(e.len(), 4, "{e:?}");
 }
+
+/// A sweep over a mesh mirror builds it once for all the points whose mesh is the same
+/// (`katoptra_scene::MeshCache`; the pose is not part of the mesh), and every row is the one
+/// a sweep of that point alone gives, which builds its own mesh. Deterministic metrics, so
+/// that the point's index (its seed) does not matter.
+#[test]
+fn mesh_sweeps_share_the_mirror_and_match_points_swept_alone() {
+    let mesh = [
+        "mirror.representation=mesh",
+        "mirror.mesh.azimuth_segments=64",
+        "mirror.mesh.meridional_segments=8",
+    ];
+    let (lens, tilt) = (["2", "4", "6", "8"], ["0", "1.5"]);
+    let sweep_of = |lens: &str, tilt: &str| SweepInput {
+        vary: vec![
+            format!("camera.lens_center_from_viewpoint_mm={lens}"),
+            format!("mirror.pose.tilt_x_deg={tilt}"),
+        ],
+        set: mesh.iter().map(|s| s.to_string()).collect(),
+        ..input()
+    };
+    let sweep = prepare(&sweep_of(&lens.join(","), &tilt.join(","))).expect("valid sweep");
+    let all = sweep.run(None, &|_, _| {});
+    assert_eq!(all.len(), 8);
+    assert_eq!(
+        sweep.cached_meshes(),
+        1,
+        "the eight points' mesh built more than once"
+    );
+    for (i, row) in all.iter().enumerate() {
+        let (l, t) = (lens[i / 2], tilt[i % 2]);
+        let alone = prepare(&sweep_of(l, t)).expect("valid sweep");
+        let own = &alone.run(None, &|_, _| {})[0];
+        assert!(row.error.is_none(), "{:?}", row.error);
+        assert!(row.values.iter().all(Option::is_some), "point {i}: {row:?}");
+        let bits = |r: &katoptra_analysis::sweep::Row| {
+            r.values
+                .iter()
+                .map(|v| v.map(f64::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(row), bits(own), "point {i} (lens {l}, tilt {t})");
+        assert_eq!(row.notes, own.notes, "point {i}");
+    }
+}

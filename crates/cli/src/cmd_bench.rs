@@ -426,7 +426,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         let build_s = t_build.elapsed().as_secs_f64();
         let (triangles, fragments) = match &mut rig.mirror.geometry {
             katoptra_optics::MirrorGeometry::Mesh { mesh, .. } => {
-                mesh.set_stock_bvh(args.stock_bvh);
+                std::sync::Arc::make_mut(mesh).set_stock_bvh(args.stock_bvh);
                 (mesh.triangle_count(), mesh.bvh_fragment_count())
             }
             _ => (0, 0),

@@ -21,7 +21,7 @@ fn mesh_of(shape: &MirrorShape) -> Mirror {
         .expect("a tessellated mirror is a valid mesh");
     Mirror::new(
         MirrorGeometry::Mesh {
-            mesh: Box::new(mesh),
+            mesh: std::sync::Arc::new(mesh),
             reference: Some(shape.clone()),
         },
         1.0,

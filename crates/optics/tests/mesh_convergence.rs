@@ -45,7 +45,7 @@ fn mesh_mirror_with(shape: &MirrorShape, n_az: u32, n_m: u32, normals: MeshNorma
     );
     Mirror::new(
         MirrorGeometry::Mesh {
-            mesh: Box::new(mesh),
+            mesh: std::sync::Arc::new(mesh),
             reference: Some(shape.clone()),
         },
         1.0,

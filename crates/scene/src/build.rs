@@ -4,10 +4,12 @@
 
 use crate::error::SceneError;
 use crate::image_io::load_texture;
+use crate::mesh_cache::MeshCache;
 use crate::mesh_io::load_mesh;
 use crate::spec::*;
 use katoptra_optics::mirror::{
-    Cone, MeshMirror, MeshNormals, MirrorGeometry, MirrorShape, PlaneMirror, Quadric, QuadricKind,
+    Cone, MeshError, MeshMirror, MeshNormals, MirrorGeometry, MirrorShape, PlaneMirror, Quadric,
+    QuadricKind, TriangleSoup,
 };
 use katoptra_optics::world::{Pattern, StripeAxis, Stripes, Texture, World, WorldObject};
 use katoptra_optics::{
@@ -62,6 +64,8 @@ pub(crate) struct Built {
 
 struct Ctx<'a> {
     base_dir: &'a Path,
+    /// Meshes shared with other loads (`crate::load_scene_str_with`).
+    meshes: Option<&'a MeshCache>,
     errors: Vec<SceneError>,
     warnings: Vec<String>,
     textures: HashMap<PathBuf, Arc<Texture>>,
@@ -75,11 +79,29 @@ impl Ctx<'_> {
     fn warn(&mut self, path: &str, message: impl AsRef<str>) {
         self.warnings.push(format!("{path}: {}", message.as_ref()));
     }
+
+    /// `MeshMirror::new`, through the shared cache when the load has one.
+    fn mesh(
+        &self,
+        soup: TriangleSoup,
+        normals: MeshNormals,
+        flip: bool,
+    ) -> Result<Arc<MeshMirror>, MeshError> {
+        match self.meshes {
+            Some(cache) => cache.build(soup, normals, flip),
+            None => MeshMirror::new(soup, normals, flip).map(Arc::new),
+        }
+    }
 }
 
-pub(crate) fn build(spec: &SceneSpec, base_dir: &Path) -> Result<Built, Vec<SceneError>> {
+pub(crate) fn build(
+    spec: &SceneSpec,
+    base_dir: &Path,
+    meshes: Option<&MeshCache>,
+) -> Result<Built, Vec<SceneError>> {
     let mut cx = Ctx {
         base_dir,
+        meshes,
         errors: Vec::new(),
         warnings: Vec::new(),
         textures: HashMap::new(),
@@ -535,11 +557,11 @@ fn build_mirror(cx: &mut Ctx, m: &MirrorSpec) -> Option<(Mirror, f64)> {
             } else {
                 shape.clone().and_then(|s| {
                     let soup = s.tessellate(az, mer);
-                    match MeshMirror::new(soup, normals, mesh_spec.flip_normals) {
+                    match cx.mesh(soup, normals, mesh_spec.flip_normals) {
                         Ok(mesh) => {
                             mesh_warnings(cx, &mesh, mesh_spec.flip_normals, "the tessellation");
                             Some(MirrorGeometry::Mesh {
-                                mesh: Box::new(mesh),
+                                mesh,
                                 reference: Some(s),
                             })
                         }
@@ -570,11 +592,11 @@ fn build_mirror(cx: &mut Ctx, m: &MirrorSpec) -> Option<(Mirror, f64)> {
                             cx.err("mirror.file", e);
                             None
                         }
-                        Ok(soup) => match MeshMirror::new(soup, normals, mesh_spec.flip_normals) {
+                        Ok(soup) => match cx.mesh(soup, normals, mesh_spec.flip_normals) {
                             Ok(mesh) => {
                                 mesh_warnings(cx, &mesh, mesh_spec.flip_normals, file);
                                 Some(MirrorGeometry::Mesh {
-                                    mesh: Box::new(mesh),
+                                    mesh,
                                     reference: None,
                                 })
                             }

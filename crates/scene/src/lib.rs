@@ -16,6 +16,7 @@ mod dicts;
 mod docs;
 pub mod error;
 mod image_io;
+mod mesh_cache;
 mod mesh_io;
 mod overrides;
 mod parse;
@@ -25,6 +26,7 @@ pub mod spec;
 pub use dicts::{fuzz_dictionaries, fuzz_override_seeds};
 pub use docs::{scene_format_markdown, write_scene_format_doc};
 pub use error::{SceneError, SceneErrors};
+pub use mesh_cache::{MESH_CACHE_ENTRIES, MeshCache};
 pub use mesh_io::{MeshFormat, parse_mesh};
 pub use overrides::apply_overrides;
 pub use schema::json_schema;
@@ -83,7 +85,7 @@ pub fn load_scene(path: &Path, overrides: &[String]) -> Result<LoadedScene, Scen
         }
     };
     let base_dir = path.parent().unwrap_or(Path::new("."));
-    let mut scene = load(&text, base_dir, overrides, &shown)?;
+    let mut scene = load(&text, base_dir, overrides, &shown, None)?;
     scene.source = Some(path.to_path_buf());
     Ok(scene)
 }
@@ -94,7 +96,18 @@ pub fn load_scene_str(
     base_dir: &Path,
     overrides: &[String],
 ) -> Result<LoadedScene, SceneErrors> {
-    load(json, base_dir, overrides, "")
+    load(json, base_dir, overrides, "", None)
+}
+
+/// [`load_scene_str`], its mesh mirror taken from `meshes` when an earlier load built the
+/// same one (the same scene either way: [`MeshCache`]).
+pub fn load_scene_str_with(
+    json: &str,
+    base_dir: &Path,
+    overrides: &[String],
+    meshes: &MeshCache,
+) -> Result<LoadedScene, SceneErrors> {
+    load(json, base_dir, overrides, "", Some(meshes))
 }
 
 fn load(
@@ -102,6 +115,7 @@ fn load(
     base_dir: &Path,
     overrides: &[String],
     shown: &str,
+    meshes: Option<&MeshCache>,
 ) -> Result<LoadedScene, SceneErrors> {
     let mut value: Value = match parse::parse_json(json) {
         Ok(v) => v,
@@ -140,7 +154,7 @@ fn load(
     errors.extend(structural.into_iter().map(|s| s.error));
     let mut built = None;
     match serde_path_to_error::deserialize::<_, SceneSpec>(typed_value.as_ref().unwrap_or(&value)) {
-        Ok(spec) => match build::build(&spec, base_dir) {
+        Ok(spec) => match build::build(&spec, base_dir, meshes) {
             Ok(b) => built = Some((spec, b)),
             Err(semantic) => {
                 // Drop what the structural pass already explains: the same path, or a

@@ -252,3 +252,107 @@ fn sliver_triangles_build_a_bounded_fragment_tree() {
         }
     }
 }
+
+/// Loads through a shared `MeshCache` share one mesh build where the build's inputs are the
+/// same (other values, the pose among them, may differ), and give what a load of its own
+/// gives: the same hits bit for bit, the same warnings, the same errors. The cache keeps at
+/// most `MESH_CACHE_ENTRIES` meshes, the one used longest ago going first.
+#[test]
+fn a_mesh_cache_shares_builds_and_changes_nothing() {
+    use katoptra_scene::{MESH_CACHE_ENTRIES, MeshCache, load_scene_str, load_scene_str_with};
+    use std::sync::Arc;
+    let mesh_of = |scene: &katoptra_scene::LoadedScene| match &scene.rig.mirror.geometry {
+        MirrorGeometry::Mesh { mesh, .. } => Arc::clone(mesh),
+        MirrorGeometry::Analytic(_) => panic!("an analytic mirror"),
+    };
+    let text = base().to_string();
+    let strings = |o: &[&str]| o.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let mesh = [
+        "mirror.representation=mesh",
+        "mirror.mesh.azimuth_segments=64",
+    ];
+    let cache = MeshCache::default();
+    let load = |extra: &[&str]| {
+        let overrides = strings(&[&mesh[..], extra].concat());
+        load_scene_str_with(&text, &fixtures(), &overrides, &cache).unwrap()
+    };
+    let a = load(&[]);
+    let moved = [
+        "camera.stop.f_number=8",
+        "mirror.pose.tilt_x_deg=1.5",
+        "mirror.pose.decentre_y_mm=0.4",
+        "mirror.reflectance=0.9",
+    ];
+    let b = load(&moved);
+    assert!(Arc::ptr_eq(&mesh_of(&a), &mesh_of(&b)), "not shared");
+    assert_eq!(cache.len(), 1);
+    let own = load_scene_str(&text, &fixtures(), &strings(&[&mesh[..], &moved].concat())).unwrap();
+    assert!(!Arc::ptr_eq(&mesh_of(&b), &mesh_of(&own)));
+    assert_eq!(b.warnings, own.warnings);
+    let mut hits = 0;
+    for i in 0..2_000 {
+        let (u, v) = (i as f64 / 2_000.0, (i as f64 * 0.618_034).fract());
+        let ray = Ray::new(
+            Vec3::new(-30.0 + 60.0 * u, -30.0 + 60.0 * v, -20.0),
+            Vec3::new(0.3 * (v - 0.5), 0.2 * (u - 0.5), 1.0),
+        );
+        let (x, y) = (
+            b.rig.mirror.intersect(&ray, f64::INFINITY),
+            own.rig.mirror.intersect(&ray, f64::INFINITY),
+        );
+        assert_eq!(x.is_some(), y.is_some(), "ray {i}");
+        if let (Some(x), Some(y)) = (x, y) {
+            hits += 1;
+            assert_eq!(x.t.to_bits(), y.t.to_bits(), "ray {i}");
+            for (p, q) in [(x.point, y.point), (x.normal, y.normal)] {
+                assert_eq!(p.map(f64::to_bits), q.map(f64::to_bits), "ray {i}");
+            }
+            assert_eq!(x.side, y.side, "ray {i}");
+        }
+    }
+    assert!(hits > 1_000, "{hits} hits");
+
+    // Another mesh is built anew; beyond the bound the oldest goes.
+    let segments = |n: u32| format!("mirror.mesh.meridional_segments={n}");
+    let first = load(&[&segments(2)]);
+    assert!(!Arc::ptr_eq(&mesh_of(&a), &mesh_of(&first)));
+    for n in 3..3 + MESH_CACHE_ENTRIES as u32 {
+        load(&[&segments(n)]);
+    }
+    assert_eq!(cache.len(), MESH_CACHE_ENTRIES);
+    let again = load(&[&segments(2)]);
+    assert!(
+        !Arc::ptr_eq(&mesh_of(&first), &mesh_of(&again)),
+        "kept past the bound"
+    );
+    let latest = load(&[&segments(2 + MESH_CACHE_ENTRIES as u32)]);
+    assert_eq!(cache.len(), MESH_CACHE_ENTRIES);
+    let latest_again = load(&[&segments(2 + MESH_CACHE_ENTRIES as u32)]);
+    assert!(Arc::ptr_eq(&mesh_of(&latest), &mesh_of(&latest_again)));
+
+    // Warnings and errors of file meshes, built or cached: the same messages.
+    let dir = tempfile::tempdir().unwrap();
+    let flipped = dir.path().join("flipped.obj");
+    write_obj(&flipped, &prototype_soup(), 1.0, true, true);
+    let only_degenerate = dir.path().join("degenerate.obj");
+    std::fs::write(&only_degenerate, "v 0 0 1\nv 1 0 1\nv 2 0 1\nf 1 2 3\n").unwrap();
+    for path in [&flipped, &only_degenerate] {
+        let v = file_scene(path, &[]).to_string();
+        let own = load_scene_str(&v, &fixtures(), &[]).map(|s| s.warnings);
+        for _ in 0..2 {
+            let shared = load_scene_str_with(&v, &fixtures(), &[], &cache).map(|s| s.warnings);
+            match (&own, &shared) {
+                (Ok(x), Ok(y)) => assert_eq!(x, y),
+                (Err(x), Err(y)) => assert_eq!(x.to_string(), y.to_string()),
+                _ => panic!("{}: {own:?} against {shared:?}", path.display()),
+            }
+        }
+    }
+    assert!(load_scene_str(&file_scene(&flipped, &[]).to_string(), &fixtures(), &[]).is_ok());
+    let degenerate_errors = load_scene_str(
+        &file_scene(&only_degenerate, &[]).to_string(),
+        &fixtures(),
+        &[],
+    );
+    assert!(degenerate_errors.is_err(), "a mesh of no triangles loaded");
+}

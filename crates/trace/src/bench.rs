@@ -102,7 +102,7 @@ pub fn peer_mesh_rig(az: u32, h: u32) -> Rig {
         .expect("the tessellated cone is a valid mesh");
     rig.mirror = Mirror::new(
         MirrorGeometry::Mesh {
-            mesh: Box::new(mesh),
+            mesh: std::sync::Arc::new(mesh),
             reference: Some(shape),
         },
         1.0,

@@ -329,7 +329,7 @@ fn mesh_rig(flip: bool, degenerate: bool) -> (Rig, usize) {
         camera: rig.camera.clone(),
         mirror: Mirror::new(
             MirrorGeometry::Mesh {
-                mesh: Box::new(mesh),
+                mesh: std::sync::Arc::new(mesh),
                 reference: Some(shape),
             },
             1.0,

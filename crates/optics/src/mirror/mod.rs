@@ -156,7 +156,7 @@ pub enum MirrorGeometry {
     /// A triangle mesh; `reference` is the analytic surface it was tessellated from, if any
     /// (used to measure mesh error and for diagrams).
     Mesh {
-        mesh: Box<MeshMirror>,
+        mesh: std::sync::Arc<MeshMirror>,
         reference: Option<MirrorShape>,
     },
 }

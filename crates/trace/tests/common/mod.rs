@@ -48,7 +48,7 @@ pub fn mesh_cone(rig: &Rig, az: u32, mer: u32) -> Rig {
         camera: rig.camera.clone(),
         mirror: Mirror::new(
             MirrorGeometry::Mesh {
-                mesh: Box::new(mesh),
+                mesh: std::sync::Arc::new(mesh),
                 reference: Some(shape),
             },
             1.0,
