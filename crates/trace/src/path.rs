@@ -2,7 +2,8 @@
 //! camera (or not); backward paths start on the lens plane and end in the world (or not).
 //! Both are one loop ([`walk`]) over the rig's nearest-hit query ([`next_hit`]), differing
 //! only in where a segment ends, so every mirror representation and every occluder is
-//! treated identically in both directions.
+//! treated identically in both directions. [`PathWave`] is the same loop for many paths at
+//! once (a mesh's casts interleaved), [`BackwardWave`] puts pupil rays through it.
 
 use crate::fate::{BlockReason, Fate};
 use katoptra_optics::math::reflect;
@@ -147,7 +148,8 @@ pub struct PathWave {
     walks: Vec<Walk>,
     ends: Vec<PathEnd>,
     going: Vec<usize>,
-    rays: Vec<Ray>,
+    /// The current segments of the paths going that test the mirror, and their ends.
+    segments: Vec<Ray>,
     t_end: Vec<f64>,
     hits: Vec<Option<MirrorHit>>,
     scratch: MirrorCastScratch,
@@ -175,7 +177,7 @@ impl PathWave {
             walks,
             ends,
             going,
-            rays: segments,
+            segments,
             t_end,
             hits,
             scratch,
@@ -226,10 +228,9 @@ impl PathWave {
     }
 }
 
-/// Backward paths of many pupil rays at once (`Camera::pupil_ray`'s results): through a
-/// [`PathWave`] on a rig whose mirror casts in batches, one [`backward_path`] a ray on other
-/// rigs, the same bits either way. The buffers are kept between calls; on other rigs none
-/// is used.
+/// Backward paths of many pupil rays at once (`Camera::pupil_ray`'s results) through a
+/// [`PathWave`]: what one [`backward_path`] a ray gives, bit for bit, and faster where the
+/// mirror casts in batches (a mesh). The buffers are kept between calls.
 #[derive(Clone, Debug, Default)]
 pub struct BackwardWave {
     pupil_rays: Vec<Result<Ray, CameraReject>>,
@@ -245,20 +246,15 @@ impl BackwardWave {
         pupil_rays: impl IntoIterator<Item = Result<Ray, CameraReject>>,
         mut f: impl FnMut(usize, Result<(Ray, PathEnd), CameraReject>),
     ) {
-        if !rig.mirror.casts_in_batches() {
-            for (j, pupil_ray) in pupil_rays.into_iter().enumerate() {
-                f(j, pupil_ray.map(|ray| (ray, backward_path(rig, ray))));
-            }
-            return;
-        }
         let Self {
             pupil_rays: all,
             paths,
         } = self;
         all.clear();
         all.extend(pupil_rays);
-        let ends = paths.backward_paths(rig, all.iter().filter_map(|r| r.ok()));
-        let mut ends = ends.iter();
+        let mut ends = paths
+            .backward_paths(rig, all.iter().filter_map(|r| r.ok()))
+            .iter();
         for (j, pupil_ray) in all.iter().enumerate() {
             // One end per accepted ray, in order.
             f(

@@ -154,7 +154,8 @@ impl MirrorShape {
 pub enum MirrorGeometry {
     Analytic(MirrorShape),
     /// A triangle mesh; `reference` is the analytic surface it was tessellated from, if any
-    /// (used to measure mesh error and for diagrams).
+    /// (used to measure mesh error and for diagrams). The mesh is shared: cloning a rig does
+    /// not copy its BVH, and scene loads may share one build (`katoptra_scene::MeshCache`).
     Mesh {
         mesh: std::sync::Arc<MeshMirror>,
         reference: Option<MirrorShape>,
