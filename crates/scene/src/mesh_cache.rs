@@ -100,7 +100,11 @@ impl MeshCache {
                 }
             }
         };
-        // Built outside the lock; a second load of the same mesh waits here for it.
+        // Built outside the lock; a second load of the same mesh waits here for it. The
+        // build runs no parallel work of its own (katoptra-optics knows no threads,
+        // ARCHITECTURE.md): a build that waited on rayon jobs could be handed, on its own
+        // thread, another sweep point wanting this very mesh, which would then wait for
+        // itself.
         cell.get_or_init(|| MeshMirror::new(soup, mode, flip).map(Arc::new))
             .clone()
     }
