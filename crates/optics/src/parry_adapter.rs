@@ -464,7 +464,11 @@ impl WideBvh {
             }
         }
         // Collapse: each wide node takes a pair, with its internal nodes opened.
-        let mut nodes = vec![Node4::EMPTY];
+        // Each wide node takes at least one pair, so `nodes` never grows past the pairs: no
+        // reallocation copies the nodes made so far (it took 40 ms of a 512 x 64 cone's
+        // 220 ms conversion; docs/performance.md, Changes measured).
+        let mut nodes = Vec::with_capacity(pairs.len());
+        nodes.push(Node4::EMPTY);
         let mut todo = vec![(0_usize, 0_usize)];
         while let Some((p, slot)) = todo.pop() {
             let mut n = Node4::EMPTY;
@@ -493,6 +497,7 @@ impl WideBvh {
             }
             nodes[slot] = n;
         }
+        nodes.shrink_to_fit();
         Ok(Self { nodes })
     }
 
