@@ -142,6 +142,9 @@ pub fn trace_footprint_into(
                     counts.add(slot.fate, slot.throughput);
                 }
             } else {
+                // The stop sample drawn here, as `trace_in_waves` draws it: through a helper
+                // shared by the two (or a closure) this loop ran 7 % slower (paired runs,
+                // docs/performance.md, Changes measured).
                 for slot in out {
                     let q = concentric_disk(Vec2::new(rng.random::<f64>(), rng.random::<f64>()));
                     *slot = trace_pupil_sample(rig, pixel, q, image_offset_mm);
