@@ -629,10 +629,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             },
             "cases": results,
         });
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&out).map_err(|e| Failure::Internal(e.into()))?
-        );
+        crate::print_json(&out)?;
     }
     Ok(())
 }

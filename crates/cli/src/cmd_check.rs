@@ -25,10 +25,7 @@ pub fn run(args: CheckArgs) -> Result<(), Failure> {
     let scene = load(&args.scene, &args.set, Problems::default())?;
     let r = check_report(&scene);
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&r).map_err(|e| Failure::Internal(e.into()))?
-        );
+        crate::print_json(&r)?;
         return Ok(());
     }
     println!("scene            {}", r.scene.as_deref().unwrap_or("-"));

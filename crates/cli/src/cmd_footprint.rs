@@ -5,8 +5,8 @@ use crate::args::{Problems, load};
 use katoptra_estimate::footprint_stats;
 use katoptra_optics::Vec2;
 use katoptra_optics::math::{azimuth, elevation, wrap_angle};
-use katoptra_output::plot::{DIRECT_RGB, Figure, GHOST_RGB, Mark, Series, UNREFLECTED_RGB, thin};
-use katoptra_trace::{PathClass, trace_footprint};
+use katoptra_output::plot::Figure;
+use katoptra_trace::trace_footprint;
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -84,12 +84,8 @@ pub fn run(args: FootprintArgs) -> Result<(), Failure> {
             "azimuth offset (deg)",
             "elevation (deg)",
         );
-        for (class, rgb) in [
-            (PathClass::Direct, DIRECT_RGB),
-            (PathClass::Ghost, GHOST_RGB),
-            (PathClass::Unreflected, UNREFLECTED_RGB),
-        ] {
-            let pts: Vec<(f64, f64)> = trace
+        crate::push_class_dots(&mut fig, |class| {
+            trace
                 .samples
                 .iter()
                 .filter(|s| s.fate.class() == class)
@@ -100,23 +96,12 @@ pub fn run(args: FootprintArgs) -> Result<(), Failure> {
                         elevation(&w).to_degrees(),
                     )
                 })
-                .collect();
-            if !pts.is_empty() {
-                fig.series.push(Series {
-                    name: class.name().into(),
-                    rgb,
-                    mark: Mark::Dots,
-                    points: thin(&pts, 40_000),
-                });
-            }
-        }
+                .collect()
+        });
         fig.save(path)?;
     }
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&out).map_err(|e| Failure::Internal(e.into()))?
-        );
+        crate::print_json(&out)?;
         return Ok(());
     }
     println!(

@@ -5,7 +5,7 @@ use crate::args::{Problems, load};
 use katoptra_estimate::{SpotClassStats, spot_stats};
 use katoptra_optics::Vec3;
 use katoptra_optics::math::direction_from_az_el;
-use katoptra_output::plot::{DIRECT_RGB, Figure, GHOST_RGB, Mark, Series, UNREFLECTED_RGB, thin};
+use katoptra_output::plot::Figure;
 use katoptra_trace::{PathClass, trace_spot};
 use serde_json::{Value, json};
 use std::path::PathBuf;
@@ -168,33 +168,18 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
         );
         fig.equal_aspect = true;
         fig.y_down = true;
-        for (class, rgb) in [
-            (PathClass::Direct, DIRECT_RGB),
-            (PathClass::Ghost, GHOST_RGB),
-            (PathClass::Unreflected, UNREFLECTED_RGB),
-        ] {
-            let pts: Vec<(f64, f64)> = trace
+        crate::push_class_dots(&mut fig, |class| {
+            trace
                 .hits
                 .iter()
                 .filter(|h| h.class == class)
                 .map(|h| (h.pixel.x, h.pixel.y))
-                .collect();
-            if !pts.is_empty() {
-                fig.series.push(Series {
-                    name: class.name().into(),
-                    rgb,
-                    mark: Mark::Dots,
-                    points: thin(&pts, 40_000),
-                });
-            }
-        }
+                .collect()
+        });
         fig.save(path)?;
     }
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&out).map_err(|e| Failure::Internal(e.into()))?
-        );
+        crate::print_json(&out)?;
         return Ok(());
     }
     println!(

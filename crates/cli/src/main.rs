@@ -81,6 +81,39 @@ pub enum Failure {
     Internal(anyhow::Error),
 }
 
+/// Prints `value` as pretty JSON on stdout (the `--json` output of the commands).
+pub fn print_json(value: &impl serde::Serialize) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| Failure::Internal(e.into()))?;
+    println!("{text}");
+    Ok(())
+}
+
+/// Adds one dot series a path class (direct, ghost, unreflected, in the figures' colours) to
+/// `fig`, with the points `points_of` gives for the class (at most 40,000 shown, thinned
+/// evenly); a class without points gets no series. For `spot --plot` and `footprint --plot`.
+pub fn push_class_dots(
+    fig: &mut katoptra_output::plot::Figure,
+    points_of: impl Fn(katoptra_trace::PathClass) -> Vec<(f64, f64)>,
+) {
+    use katoptra_output::plot::{DIRECT_RGB, GHOST_RGB, Mark, Series, UNREFLECTED_RGB, thin};
+    use katoptra_trace::PathClass;
+    for (class, rgb) in [
+        (PathClass::Direct, DIRECT_RGB),
+        (PathClass::Ghost, GHOST_RGB),
+        (PathClass::Unreflected, UNREFLECTED_RGB),
+    ] {
+        let pts = points_of(class);
+        if !pts.is_empty() {
+            fig.series.push(Series {
+                name: class.name().into(),
+                rgb,
+                mark: Mark::Dots,
+                points: thin(&pts, 40_000),
+            });
+        }
+    }
+}
+
 impl From<katoptra_output::OutputError> for Failure {
     fn from(e: katoptra_output::OutputError) -> Self {
         Failure::Output(e.to_string())
