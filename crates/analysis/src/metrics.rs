@@ -18,9 +18,9 @@
 //! the evaluation says why in its notes. No value is ever NaN or infinite.
 
 use crate::viewpoint::{ViewpointFit, WeightedLine, fit_lines};
-use katoptra_estimate::footprint::{angle_stats, quantile};
+use katoptra_estimate::footprint::{angle_stats, class_directions_deg, class_fraction, quantile};
 use katoptra_estimate::{SpotClassStats, spot_stats};
-use katoptra_optics::math::{azimuth, elevation, wrap_angle};
+use katoptra_optics::math::wrap_angle;
 use katoptra_optics::{Rig, Vec2, Vec3};
 use katoptra_trace::backward::trace_pupil_sample;
 use katoptra_trace::{Fate, FootprintTrace, PathClass, trace_footprint, trace_spot};
@@ -620,24 +620,9 @@ struct FootprintClass {
 
 fn footprint_class(trace: &FootprintTrace, class: PathClass) -> FootprintClass {
     let rays = trace.counts.rays_of(class);
-    let fraction = if trace.rays_traced > 0 {
-        rays as f64 / trace.rays_traced as f64
-    } else {
-        0.0
-    };
-    let directions = matches!(
-        class,
-        PathClass::Direct | PathClass::Ghost | PathClass::Unreflected
-    );
-    let mut offsets = Vec::new();
-    let mut elevations = Vec::new();
-    if directions {
-        for s in trace.samples.iter().filter(|s| s.fate.class() == class) {
-            let w = s.world_ray.dir;
-            offsets.push(wrap_angle(azimuth(&w) - trace.image_azimuth).to_degrees());
-            elevations.push(elevation(&w).to_degrees());
-        }
-    }
+    let fraction = class_fraction(trace, class);
+    let (offsets, elevations): (Vec<f64>, Vec<f64>) =
+        class_directions_deg(trace, class).into_iter().unzip();
     let az = angle_stats(offsets.clone());
     let el = angle_stats(elevations);
     let spread = az.as_ref().map(|a| {

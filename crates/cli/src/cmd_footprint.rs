@@ -2,9 +2,9 @@
 
 use crate::Failure;
 use crate::args::{Problems, load};
+use katoptra_estimate::footprint::class_directions_deg;
 use katoptra_estimate::footprint_stats;
 use katoptra_optics::Vec2;
-use katoptra_optics::math::{azimuth, elevation, wrap_angle};
 use katoptra_output::plot::Figure;
 use katoptra_trace::trace_footprint;
 use serde_json::json;
@@ -84,20 +84,7 @@ pub fn run(args: FootprintArgs) -> Result<(), Failure> {
             "azimuth offset (deg)",
             "elevation (deg)",
         );
-        crate::push_class_dots(&mut fig, |class| {
-            trace
-                .samples
-                .iter()
-                .filter(|s| s.fate.class() == class)
-                .map(|s| {
-                    let w = s.world_ray.dir;
-                    (
-                        wrap_angle(azimuth(&w) - trace.image_azimuth).to_degrees(),
-                        elevation(&w).to_degrees(),
-                    )
-                })
-                .collect()
-        });
+        crate::push_class_dots(&mut fig, |class| class_directions_deg(&trace, class));
         fig.save(path)?;
     }
     if args.json {

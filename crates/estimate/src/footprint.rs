@@ -75,35 +75,45 @@ pub fn angle_stats(mut values_deg: Vec<f64>) -> Option<AngleStats> {
     })
 }
 
-fn class_stats(trace: &FootprintTrace, class: PathClass) -> FootprintClassStats {
-    let rays = trace.counts.rays_of(class);
-    let fraction = if trace.rays_traced > 0 {
-        rays as f64 / trace.rays_traced as f64
+/// The fraction of `trace`'s rays that end in `class` (0 when none were traced).
+pub fn class_fraction(trace: &FootprintTrace, class: PathClass) -> f64 {
+    if trace.rays_traced > 0 {
+        trace.counts.rays_of(class) as f64 / trace.rays_traced as f64
     } else {
         0.0
-    };
-    let has_direction = matches!(
+    }
+}
+
+/// The world directions of `trace`'s samples of `class`, in sample order, in degrees: the
+/// azimuth minus the pixel's image azimuth, wrapped to (-180, 180], and the elevation
+/// (BRIEF's conventions). Empty for the classes without a world direction (blocked,
+/// missed).
+pub fn class_directions_deg(trace: &FootprintTrace, class: PathClass) -> Vec<(f64, f64)> {
+    if !matches!(
         class,
         PathClass::Direct | PathClass::Ghost | PathClass::Unreflected
-    );
-    if !has_direction {
-        return FootprintClassStats {
-            rays,
-            fraction,
-            azimuth_offset_deg: None,
-            elevation_deg: None,
-        };
+    ) {
+        return Vec::new();
     }
-    let mut az = Vec::new();
-    let mut el = Vec::new();
-    for s in trace.samples.iter().filter(|s| s.fate.class() == class) {
-        let w = s.world_ray.dir;
-        az.push(wrap_angle(azimuth(&w) - trace.image_azimuth).to_degrees());
-        el.push(elevation(&w).to_degrees());
-    }
+    trace
+        .samples
+        .iter()
+        .filter(|s| s.fate.class() == class)
+        .map(|s| {
+            let w = s.world_ray.dir;
+            (
+                wrap_angle(azimuth(&w) - trace.image_azimuth).to_degrees(),
+                elevation(&w).to_degrees(),
+            )
+        })
+        .collect()
+}
+
+fn class_stats(trace: &FootprintTrace, class: PathClass) -> FootprintClassStats {
+    let (az, el): (Vec<f64>, Vec<f64>) = class_directions_deg(trace, class).into_iter().unzip();
     FootprintClassStats {
-        rays,
-        fraction,
+        rays: trace.counts.rays_of(class),
+        fraction: class_fraction(trace, class),
         azimuth_offset_deg: angle_stats(az),
         elevation_deg: angle_stats(el),
     }
