@@ -204,16 +204,17 @@ impl PathWave {
             hits.clear();
             hits.resize(segments.len(), None);
             rig.mirror.intersect_many(segments, t_end, hits, scratch);
-            let mut mirror_hits = hits.iter();
+            // The batch's hits and segment ends, in the order of the paths that asked.
+            let mut batch = hits.iter().zip(t_end.iter());
             going.retain(|&i| {
                 let w = &mut walks[i];
-                let t_end = segment_end(w.ray());
                 // The query `next_hit` makes, the mirror's part from the batch.
-                let hit = if w.tests_mirror(rig) {
-                    let mirror_hit = mirror_hits.next().copied().flatten();
-                    rig.nearest_hit_given(w.ray(), t_end, mirror_hit)
+                let (hit, t_end) = if w.tests_mirror(rig) {
+                    let (mirror_hit, &t_end) = batch.next().expect("one batch entry a path");
+                    (rig.nearest_hit_given(w.ray(), t_end, *mirror_hit), t_end)
                 } else {
-                    rig.nearest_occluder_hit(w.ray(), t_end)
+                    let t_end = segment_end(w.ray());
+                    (rig.nearest_occluder_hit(w.ray(), t_end), t_end)
                 };
                 match w.advance(rig, hit, t_end, must_reach_end) {
                     Some(end) => {

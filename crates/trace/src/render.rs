@@ -230,8 +230,8 @@ fn path_sample(rig: &Rig, world: &World, end: PathEnd, pixel: Vec2) -> RenderSam
 /// `Camera::pupil_ray` give, so the samples are the same bits either way
 /// (`crates/trace/tests/batch_equivalence.rs`). Mesh rigs too go one by one: a batch's
 /// samples come from one pixel or a few neighbouring ones, so their casts walk the same
-/// cached nodes, and interleaving them (`path::BackwardWave`, as footprints do) rendered 8 % slower (docs/performance.md,
-/// "Changes measured").
+/// cached nodes, and interleaving them (`path::BackwardWave`, as footprints do) rendered
+/// 8 % slower (docs/performance.md, "Changes measured").
 pub fn trace_render_batch(
     rig: &Rig,
     chain: Option<&ConeChain>,
