@@ -424,13 +424,34 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         let t_build = Instant::now();
         let mut rig = wl::peer_mesh_rig(az, h);
         let build_s = t_build.elapsed().as_secs_f64();
-        let (triangles, fragments) = match &mut rig.mirror.geometry {
+        let (triangles, fragments, heap) = match &mut rig.mirror.geometry {
             katoptra_optics::MirrorGeometry::Mesh { mesh, .. } => {
                 std::sync::Arc::make_mut(mesh).set_stock_bvh(args.stock_bvh);
-                (mesh.triangle_count(), mesh.bvh_fragment_count())
+                (
+                    mesh.triangle_count(),
+                    mesh.bvh_fragment_count(),
+                    mesh.heap_bytes(),
+                )
             }
-            _ => (0, 0),
+            _ => (0, 0, Default::default()),
         };
+        let mib = |b: usize| b as f64 / (1024.0 * 1024.0);
+        if !args.json {
+            eprintln!(
+                "trace_mesh: {triangles} triangles, {fragments} BVH leaves, built in {build_s:.2} s; \
+                 {:.1} MiB on the heap ({:.1} MiB the fragment BVH's nodes)",
+                mib(heap.total()),
+                mib(heap.fragment_bvh)
+            );
+        }
+        let heap_json = json!({
+            "total": heap.total(),
+            "per_triangle": heap.total() as f64 / triangles.max(1) as f64,
+            "fragment_bvh_nodes": heap.fragment_bvh,
+            "triangle_records": heap.triangle_records,
+            "parry_trimesh": heap.parry_trimesh,
+            "mesh_buffers": heap.mesh_buffers,
+        });
         // The camera ray's cast alone, timed the same way, so that the two casts' shares are
         // known (docs/performance.md compares each with Embree's).
         let first = time_pools(args.reps, &pools, || wl::first_casts(&rig, &bundle));
@@ -456,6 +477,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
                         "mesh_build_seconds": build_s,
                         "bvh": if args.stock_bvh { "parry TriMesh BVH (one leaf per triangle)" } else { "fragment BVH (early split clipping), parry's tree traversed 4 boxes at a time" },
                         "bvh_leaves": if args.stock_bvh { triangles } else { fragments },
+                        "mesh_heap_bytes": heap_json,
                         "summary": summary_json(&s),
                         "first_cast": {
                             "description": "the camera ray's mirror cast alone (the first of the two casts per ray), timed apart",

@@ -284,3 +284,52 @@ fn bench_json_has_one_object_per_case_and_thread_count() {
         }
     }
 }
+
+/// `bench --case trace_mesh` reports the mesh's size and what it holds on the heap
+/// (`mesh_heap_bytes`): the parts add up to the total, the records are 72 bytes a triangle
+/// and the nodes 128 bytes each, for a small mesh.
+#[test]
+fn bench_json_reports_the_mesh_memory() {
+    let out = katoptra(&[
+        "bench",
+        "--json",
+        "--threads",
+        "1",
+        "--reps",
+        "1",
+        "--case",
+        "trace_mesh",
+        "--mesh-segments",
+        "32x4",
+        "--bundle-rays",
+        "2000",
+    ]);
+    let v = json(&out);
+    let c = &v["cases"][0];
+    assert_eq!(c["case"], "trace_mesh", "{c}");
+    let triangles = c["work"]["triangles"].as_u64().unwrap();
+    let leaves = c["bvh_leaves"].as_u64().unwrap();
+    assert!(leaves >= triangles && triangles > 0, "{c}");
+    let heap = &c["mesh_heap_bytes"];
+    let part = |k: &str| heap[k].as_u64().unwrap_or_else(|| panic!("{k}: {heap}"));
+    let total = part("total");
+    assert_eq!(
+        part("fragment_bvh_nodes")
+            + part("triangle_records")
+            + part("parry_trimesh")
+            + part("mesh_buffers"),
+        total,
+        "{heap}"
+    );
+    assert_eq!(part("triangle_records"), 72 * triangles, "{heap}");
+    assert_eq!(part("fragment_bvh_nodes") % 128, 0, "{heap}");
+    assert!(
+        part("fragment_bvh_nodes") >= 128 * leaves.div_ceil(4),
+        "{heap}"
+    );
+    let per = heap["per_triangle"].as_f64().unwrap();
+    assert!(
+        (per - total as f64 / triangles as f64).abs() < 1e-9 * per,
+        "{heap}"
+    );
+}

@@ -59,6 +59,9 @@ struct Tri {
     e2: Vec3,
 }
 
+// Three f64 vectors, as `MeshHeapBytes::triangle_records` documents.
+const _: () = assert!(size_of::<Tri>() == 72);
+
 /// A parry triangle mesh with a fragment BVH for ray casts: parry builds the BVH over the
 /// fragments' boxes, and it is kept as [`WideBvh`], its two top levels of every subtree
 /// merged into one 4-box node.
@@ -284,6 +287,9 @@ struct Node4 {
     /// Bit `l` set where lane `l` holds a leaf.
     leaves: u32,
 }
+
+// Two cache lines a node, as `MeshHeapBytes::fragment_bvh` documents.
+const _: () = assert!(size_of::<Node4>() == 128);
 
 /// The largest `f32` not above `x` (`x` finite or infinite): `x as f32` rounds to nearest.
 fn f32_below(x: f64) -> f32 {
@@ -798,6 +804,26 @@ impl ParryMesh {
     /// Number of BVH leaves (triangle fragments).
     pub(crate) fn fragment_count(&self) -> usize {
         self.fragments
+    }
+
+    /// Heap bytes held, by part: parry's `TriMesh` (its vertices, indices and own BVH;
+    /// built without flags, so no pseudo-normals, topology or components), the wide
+    /// fragment BVH's nodes, and the triangles' ray-test records.
+    pub(crate) fn heap_bytes(&self) -> (usize, usize, usize) {
+        let m = &self.mesh;
+        // parry 0.31.1's `Bvh::heap_memory_size` counts its leaf map (a `VecMap`, that is a
+        // `Vec<Option<BvhNodeIndex>>`) at `size_of::<BvhNodeIndex>()` a slot, 8 bytes short
+        // of the `Option`'s 16; a bulk build's slots are its leaves.
+        // `tests/mesh_memory.rs` checks the sum against a counting allocator.
+        let leaf_map_undercount =
+            (size_of::<Option<usize>>() - size_of::<usize>()) * m.bvh().leaf_count() as usize;
+        let trimesh = m.bvh().heap_memory_size()
+            + leaf_map_undercount
+            + size_of_val(m.vertices())
+            + size_of_val(m.indices());
+        let nodes = self.wide.nodes.capacity() * size_of::<Node4>();
+        let tris = self.tris.capacity() * size_of::<Tri>();
+        (trimesh, nodes, tris)
     }
 
     /// Nearest hit `(t, triangle index)` with `0 <= t < t_max`, either side of the

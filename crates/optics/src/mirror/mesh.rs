@@ -17,6 +17,26 @@ pub enum MeshNormals {
     Interpolated,
 }
 
+/// Heap bytes of a [`MeshMirror`] ([`MeshMirror::heap_bytes`]), by part.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MeshHeapBytes {
+    /// The mirror's own vertices, vertex normals and triangle indices (for the normals).
+    pub mesh_buffers: usize,
+    /// parry's `TriMesh`: its copy of the vertices and indices and its per-triangle BVH
+    /// (the `--stock-bvh` benchmark's tree).
+    pub parry_trimesh: usize,
+    /// The fragment BVH's 4-wide nodes (128 bytes each), which every cast traverses.
+    pub fragment_bvh: usize,
+    /// One ray-test record (a vertex and two edges, 72 bytes) per triangle.
+    pub triangle_records: usize,
+}
+
+impl MeshHeapBytes {
+    pub fn total(&self) -> usize {
+        self.mesh_buffers + self.parry_trimesh + self.fragment_bvh + self.triangle_records
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum MeshError {
     #[error("the mesh has no triangles")]
@@ -188,6 +208,19 @@ impl MeshMirror {
     /// Leaves of the fragment BVH (triangle fragments; at least the triangle count).
     pub fn bvh_fragment_count(&self) -> usize {
         self.parry.fragment_count()
+    }
+
+    /// The heap memory this mirror holds, by part (the capacities of its buffers).
+    pub fn heap_bytes(&self) -> MeshHeapBytes {
+        let (parry_trimesh, fragment_bvh, triangle_records) = self.parry.heap_bytes();
+        MeshHeapBytes {
+            mesh_buffers: size_of::<Vec3>()
+                * (self.vertices.capacity() + self.vertex_normals.capacity())
+                + size_of::<[u32; 3]>() * self.indices.capacity(),
+            parry_trimesh,
+            fragment_bvh,
+            triangle_records,
+        }
     }
 
     pub fn triangle_count(&self) -> usize {

@@ -14,7 +14,7 @@ mod tessellate;
 
 pub use crate::parry_adapter::MAX_TRIANGLE_FRAGMENTS;
 pub use cone::Cone;
-pub use mesh::{MeshCastScratch, MeshError, MeshMirror, MeshNormals};
+pub use mesh::{MeshCastScratch, MeshError, MeshHeapBytes, MeshMirror, MeshNormals};
 pub use plane::PlaneMirror;
 pub use quadric::{Quadric, QuadricKind};
 pub use tessellate::TriangleSoup;
