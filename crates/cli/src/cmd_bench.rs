@@ -421,9 +421,10 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
                 })?
             }
         };
+        // The build of the tree the casts go through: the fragment BVH, and with
+        // `--stock-bvh` parry's own as well (`set_stock_bvh` builds it).
         let t_build = Instant::now();
         let mut rig = wl::peer_mesh_rig(az, h);
-        let build_s = t_build.elapsed().as_secs_f64();
         let (triangles, fragments, heap) = match &mut rig.mirror.geometry {
             katoptra_optics::MirrorGeometry::Mesh { mesh, .. } => {
                 std::sync::Arc::make_mut(mesh).set_stock_bvh(args.stock_bvh);
@@ -435,6 +436,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             }
             _ => (0, 0, Default::default()),
         };
+        let build_s = t_build.elapsed().as_secs_f64();
         let mib = |b: usize| b as f64 / (1024.0 * 1024.0);
         if !args.json {
             eprintln!(

@@ -24,6 +24,7 @@ use parry3d_f64::math::Vector as PVector;
 use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy, BvhNodeIndex, TraversalAction};
 use parry3d_f64::query::{Ray as PRay, RayCast};
 use parry3d_f64::shape::TriMesh;
+use std::sync::OnceLock;
 
 #[inline]
 fn to_parry(v: &Vec3) -> PVector {
@@ -67,7 +68,13 @@ const _: () = assert!(size_of::<Tri>() == 72);
 /// merged into one 4-box node.
 #[derive(Clone)]
 pub(crate) struct ParryMesh {
-    mesh: TriMesh,
+    /// parry's own `TriMesh` and its per-triangle BVH, built on the first
+    /// [`Self::cast_stock`]: only the `--stock-bvh` benchmark and the tests that measure the
+    /// fragment BVH against it cast through it, and it is 176 bytes a triangle, about a
+    /// fifth of a mesh's heap (docs/performance.md, "Mesh size and memory"). `None` inside
+    /// if parry refused the mesh, which [`Self::new`]'s checks rule out.
+    stock: OnceLock<Option<TriMesh>>,
+    triangles: usize,
     wide: WideBvh,
     /// Number of BVH leaves (triangle fragments).
     fragments: usize,
@@ -77,7 +84,7 @@ pub(crate) struct ParryMesh {
 impl std::fmt::Debug for ParryMesh {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ParryMesh")
-            .field("triangles", &self.mesh.indices().len())
+            .field("triangles", &self.triangles)
             .field("fragments", &self.fragments)
             .finish()
     }
@@ -786,15 +793,20 @@ fn fragment_leaves(vertices: &[Vec3], indices: &[[u32; 3]]) -> (Vec<Aabb>, Vec<u
 }
 
 impl ParryMesh {
+    /// The fragment BVH of the triangles `indices` of `vertices` (every index below
+    /// `vertices.len()`, as `MeshMirror::new` checks).
     pub(crate) fn new(vertices: &[Vec3], indices: &[[u32; 3]]) -> Result<Self, String> {
-        let mesh = TriMesh::new(vertices.iter().map(to_parry).collect(), indices.to_vec())
-            .map_err(|e| format!("{e:?}"))?;
+        // parry's `TriMesh::new` (without flags) refuses only an empty index buffer.
+        if indices.is_empty() {
+            return Err("no triangles".to_string());
+        }
         let (leaves, fragment_triangle, tris) = fragment_leaves(vertices, indices);
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
         drop(leaves);
         let wide = WideBvh::from_parry(bvh, &fragment_triangle)?;
         Ok(Self {
-            mesh,
+            stock: OnceLock::new(),
+            triangles: indices.len(),
             wide,
             fragments: fragment_triangle.len(),
             tris,
@@ -806,11 +818,15 @@ impl ParryMesh {
         self.fragments
     }
 
-    /// Heap bytes held, by part: parry's `TriMesh` (its vertices, indices and own BVH;
-    /// built without flags, so no pseudo-normals, topology or components), the wide
+    /// Heap bytes held, by part: parry's `TriMesh` if built (its vertices, indices and own
+    /// BVH; built without flags, so no pseudo-normals, topology or components), the wide
     /// fragment BVH's nodes, and the triangles' ray-test records.
     pub(crate) fn heap_bytes(&self) -> (usize, usize, usize) {
-        let m = &self.mesh;
+        let nodes = self.wide.nodes.capacity() * size_of::<Node4>();
+        let tris = self.tris.capacity() * size_of::<Tri>();
+        let Some(Some(m)) = self.stock.get() else {
+            return (0, nodes, tris);
+        };
         // parry 0.31.1's `Bvh::heap_memory_size` counts its leaf map (a `VecMap`, that is a
         // `Vec<Option<BvhNodeIndex>>`) at `size_of::<BvhNodeIndex>()` a slot, 8 bytes short
         // of the `Option`'s 16; a bulk build's slots are its leaves.
@@ -821,8 +837,6 @@ impl ParryMesh {
             + leaf_map_undercount
             + size_of_val(m.vertices())
             + size_of_val(m.indices());
-        let nodes = self.wide.nodes.capacity() * size_of::<Node4>();
-        let tris = self.tris.capacity() * size_of::<Tri>();
         (trimesh, nodes, tris)
     }
 
@@ -876,12 +890,29 @@ impl ParryMesh {
         self.wide.cast_stream::<true, _>(Portable, tris, rays, hits);
     }
 
+    /// parry's `TriMesh` of the mesh, built on the first call (`vertices` and `indices`
+    /// must be those [`Self::new`] was given).
+    pub(crate) fn stock(&self, vertices: &[Vec3], indices: &[[u32; 3]]) -> Option<&TriMesh> {
+        self.stock
+            .get_or_init(|| {
+                TriMesh::new(vertices.iter().map(to_parry).collect(), indices.to_vec()).ok()
+            })
+            .as_ref()
+    }
+
     /// As [`Self::cast`], through the `TriMesh`'s own BVH and triangle test (parry's
     /// `cast_local_ray_and_get_normal`): the reference the fragment BVH is measured against.
-    pub(crate) fn cast_stock(&self, origin: &Vec3, dir: &Vec3, t_max: f64) -> Option<(f64, u32)> {
+    /// `vertices` and `indices` are [`Self::stock`]'s.
+    pub(crate) fn cast_stock(
+        &self,
+        (vertices, indices): (&[Vec3], &[[u32; 3]]),
+        origin: &Vec3,
+        dir: &Vec3,
+        t_max: f64,
+    ) -> Option<(f64, u32)> {
         let ray = PRay::new(to_parry(origin), to_parry(dir));
         let hit = self
-            .mesh
+            .stock(vertices, indices)?
             .cast_local_ray_and_get_normal(&ray, t_max, false)?;
         Some((hit.time_of_impact, hit.subshape))
     }
@@ -1227,6 +1258,7 @@ mod tests {
     /// fragment BVH and parry's own `TriMesh` query agree on it, the distance within `rel`.
     fn casts_like_stock(
         mesh: &ParryMesh,
+        soup: (&[Vec3], &[[u32; 3]]),
         origin: Vec3,
         target: Vec3,
         rel: f64,
@@ -1234,7 +1266,7 @@ mod tests {
     ) -> bool {
         let dir = (target - origin).normalize();
         let a = mesh.cast(&origin, &dir, f64::INFINITY);
-        let b = mesh.cast_stock(&origin, &dir, f64::INFINITY);
+        let b = mesh.cast_stock(soup, &origin, &dir, f64::INFINITY);
         match (a, b) {
             (Some((ta, _)), Some((tb, _))) => {
                 assert!((ta - tb).abs() <= rel * (1.0 + tb), "{what}: {ta} vs {tb}");
@@ -1277,7 +1309,8 @@ mod tests {
                 let origin = uniform_in(&mut rng, [-1.0, -1.0, 2.0], [2.0, 2.0, 3.0]);
                 let target = uniform_in(&mut rng, [-0.2, -0.2, 0.0], [1.2, 1.2, 0.5]);
                 let what = format!("case {case}, ray {i}");
-                hits += u32::from(casts_like_stock(&mesh, origin, target, 1e-12, &what));
+                let soup = (&vertices[..], &indices[..]);
+                hits += u32::from(casts_like_stock(&mesh, soup, origin, target, 1e-12, &what));
             }
             assert!(hits > 200, "case {case}: {hits} hits");
         }
@@ -1366,6 +1399,7 @@ mod tests {
             let origin = uniform_in(&mut rng, [-100.0, -100.0, -60.0], [100.0, 100.0, 40.0]);
             hits += u32::from(casts_like_stock(
                 &mesh,
+                (&soup.vertices, &soup.indices),
                 origin,
                 target,
                 1e-9,

@@ -1,7 +1,8 @@
 //! `MeshMirror::heap_bytes` (issue #7, what the mesh BVH costs as triangles grow) against a
 //! second method: a global allocator that counts the bytes live on the heap. Building a
-//! mirror from a triangle soup must grow the live heap by what `heap_bytes` reports, plus
-//! the soup's buffers that the mirror does not take over. One test function, so that no
+//! mirror from a triangle soup must grow the live heap by what `heap_bytes` reports, less
+//! the soup's buffers, which the mirror takes over; building parry's own `TriMesh` later
+//! (for casts through it) by what `heap_bytes` then adds. One test function, so that no
 //! other test allocates meanwhile.
 // A global allocator is an `unsafe impl`; this one only counts and forwards to `System`.
 #![allow(unsafe_code)]
@@ -53,7 +54,7 @@ fn heap_bytes_is_what_the_build_leaves_on_the_heap() {
             let before = LIVE.load(Ordering::Relaxed);
             let soup_heap = (soup.vertices.capacity() + soup.normals.capacity()) * 24
                 + soup.indices.capacity() * 12;
-            let mirror = MeshMirror::new(soup, normals, false).expect("a valid mesh");
+            let mut mirror = MeshMirror::new(soup, normals, false).expect("a valid mesh");
             let grown = LIVE.load(Ordering::Relaxed) - before;
             let bytes = mirror.heap_bytes();
             // Exact: every buffer the build allocates and keeps is one of those counted,
@@ -71,10 +72,21 @@ fn heap_bytes_is_what_the_build_leaves_on_the_heap() {
             assert_eq!(bytes.triangle_records, 72 * mirror.triangle_count());
             assert_eq!(bytes.fragment_bvh % 128, 0);
             assert!(bytes.fragment_bvh >= 128 * leaves.div_ceil(4), "{bytes:?}");
-            assert!(
-                bytes.parry_trimesh > 36 * mirror.triangle_count(),
-                "{bytes:?}"
+            // parry's own `TriMesh` is built only for casts through it, and then holds
+            // its copy of the vertices (24 bytes each) and indices (12 a triangle) and its
+            // BVH, exactly what the heap grows by.
+            assert_eq!(bytes.parry_trimesh, 0, "{bytes:?}");
+            let before_stock = LIVE.load(Ordering::Relaxed);
+            mirror.set_stock_bvh(true);
+            let stock_grown = LIVE.load(Ordering::Relaxed) - before_stock;
+            let with_stock = mirror.heap_bytes();
+            assert_eq!(
+                stock_grown, with_stock.parry_trimesh as i64,
+                "{with_stock:?}"
             );
+            assert_eq!(with_stock.total(), bytes.total() + with_stock.parry_trimesh);
+            let copy = 24 * mirror.vertex_count() + 12 * mirror.triangle_count();
+            assert!(with_stock.parry_trimesh > copy, "{with_stock:?}");
             totals.push((mirror.triangle_count(), bytes.total()));
         }
     }

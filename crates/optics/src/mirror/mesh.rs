@@ -201,8 +201,12 @@ impl MeshMirror {
 
     /// Ray casts through parry's own per-triangle BVH (`true`) or the fragment BVH (the
     /// default, `false`; see `parry_adapter`). Both find the same hits; for benchmarks.
+    /// parry's tree is built here if it was not yet, so that no cast waits for it.
     pub fn set_stock_bvh(&mut self, stock: bool) {
         self.stock_bvh = stock;
+        if stock {
+            self.parry.stock(&self.vertices, &self.indices);
+        }
     }
 
     /// Leaves of the fragment BVH (triangle fragments; at least the triangle count).
@@ -252,7 +256,8 @@ impl MeshMirror {
     pub fn intersect(&self, ray: &Ray, t_max: f64) -> Option<MirrorHit> {
         let (t0, start) = Self::cast_start(ray);
         let (t_rel, tri) = if self.stock_bvh {
-            self.parry.cast_stock(&start, &ray.dir, t_max - t0)?
+            let soup = (&self.vertices[..], &self.indices[..]);
+            self.parry.cast_stock(soup, &start, &ray.dir, t_max - t0)?
         } else {
             self.parry.cast(&start, &ray.dir, t_max - t0)?
         };
