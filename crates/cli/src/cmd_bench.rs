@@ -438,9 +438,11 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         };
         let build_s = t_build.elapsed().as_secs_f64();
         let mib = |b: usize| b as f64 / (1024.0 * 1024.0);
+        // The leaves of the tree the casts go through.
+        let leaves = if args.stock_bvh { triangles } else { fragments };
         if !args.json {
             eprintln!(
-                "trace_mesh: {triangles} triangles, {fragments} BVH leaves, built in {build_s:.2} s; \
+                "trace_mesh: {triangles} triangles, {leaves} BVH leaves, built in {build_s:.2} s; \
                  {:.1} MiB on the heap ({:.1} MiB the fragment BVH's nodes)",
                 mib(heap.total()),
                 mib(heap.fragment_bvh)
@@ -478,7 +480,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
                     json!({
                         "mesh_build_seconds": build_s,
                         "bvh": if args.stock_bvh { "parry TriMesh BVH (one leaf per triangle)" } else { "fragment BVH (early split clipping), parry's tree traversed 4 boxes at a time" },
-                        "bvh_leaves": if args.stock_bvh { triangles } else { fragments },
+                        "bvh_leaves": leaves,
                         "mesh_heap_bytes": heap_json,
                         "summary": summary_json(&s),
                         "first_cast": {
