@@ -74,8 +74,11 @@ pub fn encode_png(
     }
     let gain = exposure_ev.exp2();
     let mut out = Vec::new();
+    // zlib's default level with adaptive filtering, what libpng writes by default: for the
+    // Figure 3 render (768 x 493) twice as fast as the best level for files 1.5 % larger
+    // (docs/performance.md, "Changes measured").
     let encoder =
-        PngEncoder::new_with_quality(&mut out, CompressionType::Best, FilterType::Adaptive);
+        PngEncoder::new_with_quality(&mut out, CompressionType::Default, FilterType::Adaptive);
     let result = match bit_depth {
         8 => {
             let bytes: Vec<u8> = pixels
@@ -172,27 +175,31 @@ pub struct PngSettings {
 }
 
 /// Encodes `total.png`, `direct.png`, `ghost.png`, `unreflected.png` (one exposure for all,
-/// so they compare) and [`EXR_FILE_NAME`] in memory, then writes each atomically into `dir`
-/// (which must exist). Returns the paths written, in that order.
+/// so they compare; the four at once on the current rayon pool, each file's bytes the same
+/// whatever the threads) and [`EXR_FILE_NAME`] in memory, then writes each atomically into
+/// `dir` (which must exist). Returns the paths written, in that order.
 pub fn write_rendered(
     dir: &Path,
     image: &RenderedImage,
     png: PngSettings,
     exr_comments: &str,
 ) -> std::result::Result<Vec<PathBuf>, OutputError> {
-    let mut files: Vec<(PathBuf, Vec<u8>)> = Vec::new();
-    for layer in Layer::ALL {
-        let path = dir.join(format!("{}.png", layer.name()));
-        let bytes = encode_png(
-            image.layer(layer),
-            image.width(),
-            image.height(),
-            png.exposure_ev,
-            png.bit_depth,
-        )
-        .map_err(|e| OutputError::encode(&path, e))?;
-        files.push((path, bytes));
-    }
+    use rayon::prelude::*;
+    let mut files: Vec<(PathBuf, Vec<u8>)> = Layer::ALL
+        .par_iter()
+        .map(|&layer| {
+            let path = dir.join(format!("{}.png", layer.name()));
+            let bytes = encode_png(
+                image.layer(layer),
+                image.width(),
+                image.height(),
+                png.exposure_ev,
+                png.bit_depth,
+            )
+            .map_err(|e| OutputError::encode(&path, e))?;
+            Ok((path, bytes))
+        })
+        .collect::<std::result::Result<_, OutputError>>()?;
     let exr_path = dir.join(EXR_FILE_NAME);
     let exr_bytes =
         encode_exr(image, exr_comments).map_err(|e| OutputError::encode(&exr_path, e))?;
