@@ -4,6 +4,7 @@ use crate::studies::{
     Case, Settings, StudyError, dual_pinhole, focus, ghosts, images, resolution, single_viewpoint,
 };
 use crate::unwarp::{PanoramaStudy, UnwarpStudy, figure9, figure12};
+use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -136,9 +137,10 @@ pub fn run(rigs: &Rigs, settings: &Settings) -> Result<ValidationResults, StudyE
         rigs.hyperboloid.clone(),
     ];
     let images = images::run(&image_cases, settings)?;
+    // The dot-grid rigs at once (each experiment's numbers are its own; in rig order).
     let unwarp = rigs
         .dots
-        .iter()
+        .par_iter()
         .map(|case| figure9(case, settings))
         .collect::<Result<Vec<_>, _>>()?;
     let panoramas = figure12(&rigs.stripes, settings)?;

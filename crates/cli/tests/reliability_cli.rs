@@ -462,6 +462,50 @@ fn render_exr_and_sweep_csv_are_the_same_bytes_for_any_thread_count() {
     assert_eq!(csv[1], csv[2], "sweep CSV differs between two runs");
 }
 
+/// `validate --quick` (the README's first command, shortened) writes the same report and
+/// the same figures on 1 and on 2 threads: its studies run their curves and rigs in
+/// parallel, each with its own seed. The lines that name the output directory or the run
+/// time are left out of the comparison.
+#[test]
+fn validate_reports_and_figures_are_the_same_for_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |threads: &str| {
+        let out = dir.path().join(format!("validate-{threads}"));
+        with_threads(
+            threads,
+            &["validate", "--quick", "-o", out.to_str().unwrap()],
+        );
+        let text = |name: &str| -> Vec<String> {
+            std::fs::read_to_string(out.join(name))
+                .unwrap()
+                .lines()
+                .filter(|l| !l.contains("validate-") && !l.contains("elapsed_seconds"))
+                .map(str::to_string)
+                .collect()
+        };
+        let mut figures: Vec<(String, Vec<u8>)> = std::fs::read_dir(out.join("figures"))
+            .unwrap()
+            .map(|e| {
+                let e = e.unwrap();
+                let name = e.file_name().to_string_lossy().into_owned();
+                (name, std::fs::read(e.path()).unwrap())
+            })
+            .collect();
+        figures.sort();
+        (text("report.json"), text("report.md"), figures)
+    };
+    let (json1, md1, figures1) = run("1");
+    let (json2, md2, figures2) = run("2");
+    assert!(json1.len() > 100 && md1.len() > 100 && figures1.len() > 10);
+    assert_eq!(json1, json2, "report.json differs between 1 and 2 threads");
+    assert_eq!(md1, md2, "report.md differs between 1 and 2 threads");
+    let names = |f: &[(String, Vec<u8>)]| f.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&figures1), names(&figures2));
+    for ((name, a), (_, b)) in figures1.iter().zip(&figures2) {
+        assert!(a == b, "figures/{name} differs between 1 and 2 threads");
+    }
+}
+
 /// A closed stdout (`katoptra schema | head -0`) ends katoptra quietly with status 141 (the
 /// shell's status for SIGPIPE), not with a panic message: the pipe's read end is closed
 /// before katoptra starts, so its first write fails.

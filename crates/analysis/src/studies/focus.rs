@@ -12,6 +12,7 @@
 use super::{Case, Settings, StudyError, cone_virtual_image, direct_spot};
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::{Rig, Vec2, Vec3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -137,18 +138,29 @@ pub fn run(cases: &[Case], settings: &Settings) -> Result<FocusStudy, StudyError
     } else {
         &[2.0, 8.0, 14.0]
     };
-    let mut curves = Vec::new();
-    for (ci, case) in cases.iter().enumerate() {
-        for (ei, &el) in elevations.iter().enumerate() {
-            curves.push(through_focus(
-                case,
+    // The curves at once: each spot's trace is parallel, but its setup and statistics are
+    // not, and they overlap with the other curves' work (each curve's numbers are its own
+    // seed's, whatever runs beside it; collected in this order).
+    let jobs: Vec<(usize, usize, f64)> = (0..cases.len())
+        .flat_map(|ci| {
+            elevations
+                .iter()
+                .enumerate()
+                .map(move |(ei, &el)| (ci, ei, el))
+        })
+        .collect();
+    let curves = jobs
+        .par_iter()
+        .map(|&(ci, ei, el)| {
+            through_focus(
+                &cases[ci],
                 30.0,
                 el,
                 1000.0,
                 settings,
                 settings.seed_for(3, (ci * 16 + ei) as u64),
-            )?);
-        }
-    }
+            )
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(FocusStudy { curves })
 }

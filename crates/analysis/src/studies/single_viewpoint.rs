@@ -20,6 +20,7 @@ use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::sampling::concentric_disk;
 use katoptra_optics::{EntrancePupil, MirrorShape, Rig, Vec2, Vec3};
 use katoptra_trace::path::{PathEnd, backward_path};
+use rayon::prelude::*;
 use serde::Serialize;
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -323,24 +324,33 @@ pub fn run(
             &[format!("camera.lens_center_from_viewpoint_mm={e}")],
         ));
     }
-    let mut along_rays = Vec::new();
-    let mut index = 0;
-    for case in &cases {
-        for &el in elevations {
-            index += 1;
-            along_rays.push(along_ray(
+    // Every (case, elevation) at once, as `focus::run` does: the spots' setups and
+    // statistics overlap; each has its own seed (numbered 1, 2, ... in case order), and the
+    // results are collected in that order.
+    let jobs: Vec<(&Case, f64)> = cases
+        .iter()
+        .flat_map(|case| elevations.iter().map(move |&el| (case, el)))
+        .collect();
+    let along_rays = jobs
+        .par_iter()
+        .enumerate()
+        .map(|(i, &(case, el))| {
+            along_ray(
                 case,
                 30.0,
                 el,
                 distances,
                 settings,
-                settings.seed_for(1, index),
-            )?);
-        }
-    }
-    let viewpoints = cases.iter().map(viewpoint).collect::<Result<Vec<_>, _>>()?;
+                settings.seed_for(1, i as u64 + 1),
+            )
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let viewpoints = cases
+        .par_iter()
+        .map(viewpoint)
+        .collect::<Result<Vec<_>, _>>()?;
     let loci = cases
-        .iter()
+        .par_iter()
         .map(|c| locus(c, settings))
         .collect::<Result<Vec<_>, _>>()?;
     Ok(SingleViewpointStudy {
