@@ -68,8 +68,9 @@ const _: () = assert!(size_of::<Tri>() == 72);
 /// merged into one 4-box node.
 #[derive(Clone)]
 pub(crate) struct ParryMesh {
-    /// parry's own `TriMesh` and its per-triangle BVH, built on the first
-    /// [`Self::cast_stock`]: only the `--stock-bvh` benchmark and the tests that measure the
+    /// parry's own `TriMesh` and its per-triangle BVH, built on the first [`Self::stock`]
+    /// (a [`Self::cast_stock`], or `MeshMirror::set_stock_bvh(true)`): only the
+    /// `--stock-bvh` benchmark and the tests that measure the
     /// fragment BVH against it cast through it, and it is 176 bytes a triangle, about a
     /// fifth of a mesh's heap (docs/performance.md, "Mesh size and memory"). `None` inside
     /// if parry refused the mesh, which [`Self::new`]'s checks rule out.

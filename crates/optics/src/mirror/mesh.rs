@@ -23,7 +23,8 @@ pub struct MeshHeapBytes {
     /// The mirror's own vertices, vertex normals and triangle indices (for the normals).
     pub mesh_buffers: usize,
     /// parry's `TriMesh`: its copy of the vertices and indices and its per-triangle BVH
-    /// (the `--stock-bvh` benchmark's tree).
+    /// (the `--stock-bvh` benchmark's tree); 0 until [`MeshMirror::set_stock_bvh`] or a
+    /// cast through it builds it.
     pub parry_trimesh: usize,
     /// The fragment BVH's 4-wide nodes (128 bytes each), which every cast traverses.
     pub fragment_bvh: usize,
