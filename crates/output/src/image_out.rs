@@ -160,10 +160,15 @@ pub fn encode_exr(image: &RenderedImage, comments: &str) -> std::result::Result<
     let mut bytes = Cursor::new(Vec::new());
     // Increasing line order makes the parallel compressor write blocks in order, so the
     // bytes do not depend on its threads.
-    exr_image
-        .write()
-        .to_buffered(&mut bytes)
-        .map_err(|e| e.to_string())?;
+    // `exr` compresses on a pool of its own, a thread per core; on a one-thread rayon pool
+    // (`--threads 1`) it compresses on this thread instead, so that the option holds.
+    let writer = exr_image.write();
+    let writer = if rayon::current_num_threads() == 1 {
+        writer.non_parallel()
+    } else {
+        writer
+    };
+    writer.to_buffered(&mut bytes).map_err(|e| e.to_string())?;
     Ok(bytes.into_inner())
 }
 
