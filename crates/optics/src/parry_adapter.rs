@@ -75,17 +75,17 @@ pub(crate) struct ParryMesh {
     /// fifth of a mesh's heap (docs/performance.md, "Mesh size and memory"). `None` inside
     /// if parry refused the mesh, which [`Self::new`]'s checks rule out.
     stock: OnceLock<Option<TriMesh>>,
-    triangles: usize,
     wide: WideBvh,
     /// Number of BVH leaves (triangle fragments).
     fragments: usize,
+    /// One ray-test record a triangle, in the mesh's order.
     tris: Vec<Tri>,
 }
 
 impl std::fmt::Debug for ParryMesh {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ParryMesh")
-            .field("triangles", &self.triangles)
+            .field("triangles", &self.tris.len())
             .field("fragments", &self.fragments)
             .finish()
     }
@@ -807,7 +807,6 @@ impl ParryMesh {
         let wide = WideBvh::from_parry(bvh, &fragment_triangle)?;
         Ok(Self {
             stock: OnceLock::new(),
-            triangles: indices.len(),
             wide,
             fragments: fragment_triangle.len(),
             tris,
@@ -893,7 +892,7 @@ impl ParryMesh {
 
     /// parry's `TriMesh` of the mesh, built on the first call (`vertices` and `indices`
     /// must be those [`Self::new`] was given).
-    pub(crate) fn stock(&self, vertices: &[Vec3], indices: &[[u32; 3]]) -> Option<&TriMesh> {
+    pub(crate) fn stock(&self, (vertices, indices): (&[Vec3], &[[u32; 3]])) -> Option<&TriMesh> {
         self.stock
             .get_or_init(|| {
                 TriMesh::new(vertices.iter().map(to_parry).collect(), indices.to_vec()).ok()
@@ -903,17 +902,17 @@ impl ParryMesh {
 
     /// As [`Self::cast`], through the `TriMesh`'s own BVH and triangle test (parry's
     /// `cast_local_ray_and_get_normal`): the reference the fragment BVH is measured against.
-    /// `vertices` and `indices` are [`Self::stock`]'s.
+    /// `soup` is [`Self::stock`]'s.
     pub(crate) fn cast_stock(
         &self,
-        (vertices, indices): (&[Vec3], &[[u32; 3]]),
+        soup: (&[Vec3], &[[u32; 3]]),
         origin: &Vec3,
         dir: &Vec3,
         t_max: f64,
     ) -> Option<(f64, u32)> {
         let ray = PRay::new(to_parry(origin), to_parry(dir));
         let hit = self
-            .stock(vertices, indices)?
+            .stock(soup)?
             .cast_local_ray_and_get_normal(&ray, t_max, false)?;
         Some((hit.time_of_impact, hit.subshape))
     }

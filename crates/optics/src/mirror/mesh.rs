@@ -206,7 +206,7 @@ impl MeshMirror {
     pub fn set_stock_bvh(&mut self, stock: bool) {
         self.stock_bvh = stock;
         if stock {
-            self.parry.stock(&self.vertices, &self.indices);
+            self.parry.stock((&self.vertices, &self.indices));
         }
     }
 
