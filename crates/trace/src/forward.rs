@@ -38,8 +38,9 @@ const SINGULAR_ZONE: f64 = 4.0;
 /// Floor of a leaf's relative sampling density.
 const MIN_IMPORTANCE: f64 = 0.1;
 
-/// What a probe ray tells about one direction: where it crosses the two constraint planes
-/// (`None` when it never reaches the camera), in compactified coordinates (see [`compact`]).
+/// What a probe ray tells about one direction: its coordinate for each constraint of the
+/// search (`None` when it never reaches the camera), in compactified coordinates (see
+/// [`compact`]). A search without the sensor constraint leaves the last slot unused.
 type Probe = Option<[Vec2; 3]>;
 
 /// Compactification length of a constraint, in units of its radius.
@@ -116,7 +117,7 @@ pub struct ImportanceRegion {
 
 fn probe(
     rig: &Rig,
-    constraints: &[PupilConstraint; 3],
+    constraints: &[PupilConstraint],
     origin: &Vec3,
     chart: &GnomonicChart,
     x: f64,
@@ -179,7 +180,7 @@ fn hull_distance(points: &[Vec2]) -> f64 {
 /// chart coordinate, used to bound the unseen part of cells that straddle a discontinuity.
 fn decide(
     probes: &[Probe; 5],
-    constraints: &[PupilConstraint; 3],
+    constraints: &[PupilConstraint],
     cell_width: f64,
     magnification: f64,
 ) -> (Decision, f64) {
@@ -322,9 +323,27 @@ fn charts_for(rig: &Rig, origin: &Vec3) -> (Vec<GnomonicChart>, f64) {
 }
 
 impl ImportanceRegion {
-    /// Searches the directions from `origin` (system frame) that can reach the camera.
+    /// Searches the directions from `origin` (system frame) that can reach the camera: its
+    /// entrance pupil, its lens's clear aperture and its pixel grid.
     pub fn build(rig: &Rig, origin: &Vec3) -> Self {
-        let constraints = rig.camera.pupil_constraints();
+        Self::search(rig, origin, &rig.camera.pupil_constraints())
+    }
+
+    /// As [`ImportanceRegion::build`] without the pixel grid: the directions that reach the
+    /// entrance pupil and the lens, wherever the sensor is. Neither depends on the sensor's
+    /// distance, so one region serves a whole through-focus scan, while a region built for
+    /// one distance may leave out directions that land on the grid at another (the grid's
+    /// disk moves with the distance, docs/physics.md#thin-lens). It is larger by the
+    /// directions that miss the grid, which are traced and rejected.
+    pub fn build_for_any_sensor_distance(rig: &Rig, origin: &Vec3) -> Self {
+        let [pupil, lens, _sensor] = rig.camera.pupil_constraints();
+        Self::search(rig, origin, &[pupil, lens])
+    }
+
+    /// The quadtree search over `constraints` (two or three of
+    /// [`Camera::pupil_constraints`](katoptra_optics::Camera::pupil_constraints)).
+    fn search(rig: &Rig, origin: &Vec3, constraints: &[PupilConstraint]) -> Self {
+        debug_assert!(constraints.len() <= 3);
         let (charts, half_width) = charts_for(rig, origin);
         let mut probe_rays = 0u64;
         let mut leaves = Vec::new();
@@ -337,7 +356,7 @@ impl ImportanceRegion {
             let corners: Vec<Probe> = (0..=n)
                 .into_par_iter()
                 .flat_map_iter(|j| (0..=n).map(move |i| (i, j)))
-                .map(|(i, j)| probe(rig, &constraints, origin, chart, coord(i), coord(j)))
+                .map(|(i, j)| probe(rig, constraints, origin, chart, coord(i), coord(j)))
                 .collect();
             let centres: Vec<Probe> = (0..n)
                 .into_par_iter()
@@ -345,7 +364,7 @@ impl ImportanceRegion {
                 .map(|(i, j)| {
                     probe(
                         rig,
-                        &constraints,
+                        constraints,
                         origin,
                         chart,
                         coord(i) + 0.5 * step,
@@ -396,7 +415,7 @@ impl ImportanceRegion {
             .collect();
         while let Some(cell) = stack.pop() {
             let (mut decision, mut fraction) =
-                decide(&cell.probes, &constraints, cell.x1 - cell.x0, magnification);
+                decide(&cell.probes, constraints, cell.x1 - cell.x0, magnification);
             let w = cell.x1 - cell.x0;
             if singular.iter().any(|&(ci, q)| {
                 let zone = SINGULAR_ZONE * w;
@@ -453,7 +472,7 @@ impl ImportanceRegion {
             }
             let chart = &charts[cell.chart];
             let (xm, ym) = (0.5 * (cell.x0 + cell.x1), 0.5 * (cell.y0 + cell.y1));
-            let p = |x: f64, y: f64| probe(rig, &constraints, origin, chart, x, y);
+            let p = |x: f64, y: f64| probe(rig, constraints, origin, chart, x, y);
             let [c00, c10, c01, c11, centre] = cell.probes;
             let (bottom, top, left, right) = (
                 p(xm, cell.y0),

@@ -12,8 +12,8 @@ mod common;
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::mirror::Cone;
 use katoptra_optics::{Mirror, MirrorGeometry, MirrorShape, Rig, Vec3};
+use katoptra_trace::PathClass;
 use katoptra_trace::forward::{ImportanceRegion, trace_spot_in};
-use katoptra_trace::{PathClass, trace_spot};
 use nalgebra::Isometry3;
 
 const BRUTE_RAYS: u64 = 24_000_000;
@@ -41,8 +41,14 @@ fn close(name: &str, a: f64, sa: f64, b: f64, sb: f64) {
 }
 
 fn compare(rig: &Rig, w: Vec3, classes: &[PathClass]) {
+    compare_in(rig, &ImportanceRegion::build(rig, &w), classes);
+}
+
+/// [`compare`] for the importance estimate traced in a given region.
+fn compare_in(rig: &Rig, region: &ImportanceRegion, classes: &[PathClass]) {
+    let w = region.origin;
     let brute = trace_spot_in(rig, &bounding_cone(rig, &w), BRUTE_RAYS, 11);
-    let imp = trace_spot(rig, &w, IMPORTANCE_RAYS, 12);
+    let imp = trace_spot_in(rig, region, IMPORTANCE_RAYS, 12);
     for &class in classes {
         let b = common::moments(&brute.hits, class, BRUTE_RAYS);
         let i = common::moments(&imp.hits, class, IMPORTANCE_RAYS);
@@ -118,5 +124,36 @@ fn camera_sees_past_a_narrow_cone() {
         &rig,
         direction_from_az_el(0.3, -60f64.to_radians()) * 40.0,
         &[PathClass::Unreflected],
+    );
+}
+
+/// A region searched for any sensor distance, built with the sensor at one distance and
+/// traced with it at another, is unbiased there. The rig's sensor starts 42 mm behind the
+/// lens (focused at 7 mm), where the direct image of a point 16 deg up is so large that most
+/// of it falls outside the disk around the pixel grid; at 15 mm (focused at 10 mm) all of it
+/// lands on the grid. A region searched with the sensor constraint at 42 mm leaves those
+/// directions out, and this test shows that it would fail (its estimate is several times
+/// too small), so the comparison can tell the two apart.
+#[test]
+fn one_region_serves_every_sensor_distance() {
+    let far = common::small_cone(10.0, 4.0, 7.0);
+    let w = direction_from_az_el(0.3, 16f64.to_radians()) * 40.0;
+    let any = ImportanceRegion::build_for_any_sensor_distance(&far, &w);
+    let at_far = ImportanceRegion::build(&far, &w);
+    let mut near = far.clone();
+    near.camera.sensor.distance_mm = common::focus(10.0);
+    compare_in(&near, &any, &[PathClass::Direct]);
+    // The same comparison of the region searched at 42 mm: its direct solid angle at 15 mm.
+    let brute = trace_spot_in(&near, &bounding_cone(&near, &w), BRUTE_RAYS, 11);
+    let b = common::moments(&brute.hits, PathClass::Direct, BRUTE_RAYS);
+    let stale = trace_spot_in(&near, &at_far, IMPORTANCE_RAYS, 12);
+    let s = common::moments(&stale.hits, PathClass::Direct, IMPORTANCE_RAYS);
+    let tol = SIGMAS * (b.solid_angle_se.powi(2) + s.solid_angle_se.powi(2)).sqrt();
+    assert!(
+        b.solid_angle - s.solid_angle > 10.0 * tol,
+        "the region searched at the far sensor distance was expected to miss much of the \
+         direct image at the near one: {:.4e} sr against brute force {:.4e} sr",
+        s.solid_angle,
+        b.solid_angle
     );
 }

@@ -445,7 +445,8 @@ fn model_density(model: &UnwarpModel, el_deg: f64) -> DensitySample {
     }
 }
 
-/// One world point's bundle on the unbounded sensor: its importance region is built once, so
+/// One world point's bundle on the unbounded sensor: its importance region is built once,
+/// for any sensor distance (the focus search and the blur at best focus move the sensor), so
 /// every sensor distance sees the same rays.
 struct PointProbe {
     w: Vec3,
@@ -612,7 +613,7 @@ pub fn run(
             .map(|(k, &el)| {
                 let w = direction_from_az_el(0.0, el.to_radians()) * d;
                 PointProbe {
-                    region: ImportanceRegion::build(&rig_u, &w),
+                    region: ImportanceRegion::build_for_any_sensor_distance(&rig_u, &w),
                     w,
                     seed: seed(10 + k as u64),
                 }

@@ -9,9 +9,12 @@
 //! unbounded sensor (same pitch and pixel coordinates, the grid extended far beyond the chip)
 //! so that defocused spots are not clipped by the chip's edge.
 
-use super::{Case, Settings, StudyError, cone_virtual_image, direct_spot};
+use super::{Case, Settings, StudyError, cone_virtual_image};
+use katoptra_estimate::spot_stats;
 use katoptra_optics::math::direction_from_az_el;
-use katoptra_optics::{Rig, Vec2, Vec3};
+use katoptra_optics::{Rig, Vec2};
+use katoptra_trace::ImportanceRegion;
+use katoptra_trace::forward::trace_spot_in;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -57,10 +60,19 @@ pub fn unbounded(rig: &Rig, pad: u32) -> Rig {
     r
 }
 
-fn sample(rig: &Rig, w: &Vec3, sensor_distance: f64, rays: u64, seed: u64) -> Option<FocusSample> {
+/// The direct spot at `sensor_distance`, traced in `region` (built for any sensor distance,
+/// so every sample of a curve traces the same directions with the same seed).
+fn sample(
+    rig: &Rig,
+    region: &ImportanceRegion,
+    sensor_distance: f64,
+    rays: u64,
+    seed: u64,
+) -> Option<FocusSample> {
     let mut r = rig.clone();
     r.camera.sensor.distance_mm = sensor_distance;
-    let s = direct_spot(&r, w, rays, seed)?;
+    let trace = trace_spot_in(&r, region, rays, seed);
+    let s = spot_stats(&trace, r.camera.sensor.principal_point_px).direct?;
     Some(FocusSample {
         sensor_distance_mm: sensor_distance,
         focused_object_distance_mm: r.camera.focused_object_distance_mm(),
@@ -93,10 +105,13 @@ pub fn through_focus(
     let coarse_n = if settings.quick { 16 } else { 36 };
     let fine_n = if settings.quick { 6 } else { 14 };
     let rays = settings.spot_rays;
+    // Only the sensor moves along the curve: one search of the directions that reach the
+    // pupil and the lens serves every sample.
+    let region = ImportanceRegion::build_for_any_sensor_distance(&rig, &w);
     let mut samples: Vec<FocusSample> = (0..coarse_n)
         .filter_map(|k| {
             let u = 1.05 * f * (1e7 / (1.05 * f)).powf(k as f64 / (coarse_n - 1) as f64);
-            sample(&rig, &w, to_sensor(u), rays, seed)
+            sample(&rig, &region, to_sensor(u), rays, seed)
         })
         .collect();
     samples.sort_by(|a, b| a.sensor_distance_mm.total_cmp(&b.sensor_distance_mm));
@@ -108,7 +123,7 @@ pub fn through_focus(
             let hi = samples[(i + 1).min(samples.len() - 1)].sensor_distance_mm;
             for k in 1..fine_n {
                 let s = lo + (hi - lo) * k as f64 / fine_n as f64;
-                if let Some(x) = sample(&rig, &w, s, rays, seed) {
+                if let Some(x) = sample(&rig, &region, s, rays, seed) {
                     samples.push(x);
                 }
             }
