@@ -554,11 +554,36 @@ impl ImportanceRegion {
     /// `A_l J S / (Omega_l a_l)` (divide by the number of samples N).
     #[inline]
     pub fn sample(&self, u_leaf: f64, u: Vec2) -> (Vec3, f64) {
+        self.sample_from(&mut 0, u_leaf, u)
+    }
+
+    /// [`ImportanceRegion::sample`] for a sequence of non-decreasing `u_leaf` (stratified
+    /// samples in order): `leaf` is the leaf the previous sample chose (0 to start), and the
+    /// search starts there. The leaf is the same as `sample`'s, the first whose cumulative
+    /// weight exceeds the target. The sample after it is usually in the same leaf or the
+    /// next few (a spot draws tens of samples a leaf), so a few comparisons replace the
+    /// binary search of the whole CDF, which was a quarter of a through-focus spot's time
+    /// (docs/performance.md, "Changes measured"). A `u_leaf` below the previous one is
+    /// still right: the search then starts from the first leaf.
+    #[inline]
+    pub fn sample_from(&self, leaf: &mut usize, u_leaf: f64, u: Vec2) -> (Vec3, f64) {
         let target = u_leaf * self.importance_total;
-        let k = self
-            .cdf
-            .partition_point(|&c| c <= target)
-            .min(self.leaves.len() - 1);
+        let last = self.leaves.len() - 1;
+        // Every leaf before the start must lie at or below the target.
+        let mut k = if *leaf > 0 && *leaf <= last && self.cdf[*leaf - 1] <= target {
+            *leaf
+        } else {
+            0
+        };
+        let near = (k + 4).min(self.cdf.len());
+        while k < near && self.cdf[k] <= target {
+            k += 1;
+        }
+        if k == near {
+            k += self.cdf[k..].partition_point(|&c| c <= target);
+        }
+        let k = k.min(last);
+        *leaf = k;
         let leaf = &self.leaves[k];
         let x = leaf.x0 + (leaf.x1 - leaf.x0) * u.x;
         let y = leaf.y0 + (leaf.y1 - leaf.y0) * u.y;
@@ -684,10 +709,13 @@ pub fn trace_spot_in(rig: &Rig, region: &ImportanceRegion, rays: u64, seed: u64)
                 // vectorised chain where the rig allows it; the same fates bit for bit).
                 buf.clear();
                 weights.clear();
+                // `u_leaf` increases with `i` (stratified), so each search starts at the
+                // previous sample's leaf.
+                let mut leaf = 0;
                 for i in start..end {
                     let u_leaf = (i as f64 + rng.random::<f64>()) * inv_n;
                     let u = Vec2::new(rng.random::<f64>(), rng.random::<f64>());
-                    let (dir, w) = region.sample(u_leaf, u);
+                    let (dir, w) = region.sample_from(&mut leaf, u_leaf, u);
                     buf.push(&Ray::new(point, dir));
                     weights.push(w * inv_n);
                 }
@@ -725,6 +753,65 @@ pub fn trace_spot_in(rig: &Rig, region: &ImportanceRegion, rays: u64, seed: u64)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `sample_from` picks the leaf the bisection of the whole CDF picks (the first whose
+    /// cumulative weight exceeds the target), for non-decreasing targets that stay in a leaf
+    /// for many samples or skip many leaves, for targets that go back, and for runs of
+    /// zero-weight leaves (equal CDF entries) and the CDF's ends.
+    #[test]
+    fn the_hinted_leaf_search_is_the_bisection() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+        for case in 0..300 {
+            let n_leaves = 1 + (case % 40) * (1 + case / 40);
+            let leaves: Vec<Leaf> = (0..n_leaves)
+                .map(|_| Leaf {
+                    chart: 0,
+                    x0: 0.0,
+                    y0: 0.0,
+                    x1: 1.0,
+                    y1: 1.0,
+                    solid_angle_sr: if rng.random::<f64>() < 0.2 {
+                        0.0
+                    } else {
+                        rng.random::<f64>()
+                    },
+                    depth: 0,
+                    mixed: false,
+                    importance: 1.0,
+                })
+                .collect();
+            let mut region = ImportanceRegion::uniform_cone(&Vec3::zeros(), &Vec3::z(), 0.1);
+            region.cdf = leaves
+                .iter()
+                .scan(0.0, |total, l| {
+                    *total += l.solid_angle_sr * l.importance;
+                    Some(*total)
+                })
+                .collect();
+            region.importance_total = *region.cdf.last().unwrap();
+            region.leaves = leaves;
+            let samples = 1 + case * 7 % 500;
+            let mut u_leaf: Vec<f64> = (0..samples)
+                .map(|i| (i as f64 + rng.random::<f64>()) / samples as f64)
+                .collect();
+            // Targets on CDF entries, the ends, and a few that go back.
+            if region.importance_total > 0.0 {
+                u_leaf.extend(region.cdf.iter().map(|c| c / region.importance_total));
+            }
+            u_leaf.extend([0.0, 1.0, 0.5, 0.0, 0.999_999]);
+            let mut leaf = 0;
+            for &u in &u_leaf {
+                let target = u * region.importance_total;
+                let want = region
+                    .cdf
+                    .partition_point(|&c| c <= target)
+                    .min(region.leaves.len() - 1);
+                region.sample_from(&mut leaf, u, Vec2::new(0.5, 0.5));
+                assert_eq!(leaf, want, "case {case}, u_leaf {u}");
+            }
+        }
+    }
 
     /// `concat_in_order` is the serial concatenation, whatever the chunk lengths (empty
     /// chunks first, between and last; chunks longer and shorter than a job) and threads.
