@@ -15,4 +15,4 @@ pub mod spot;
 
 pub use film::{Film, Layer, PixelSums, RenderedImage, render};
 pub use footprint::{AngleStats, FootprintClassStats, FootprintStats, footprint_stats};
-pub use spot::{SpotClassStats, SpotStats, spot_stats};
+pub use spot::{SpotClassStats, SpotStats, spot_class_stats, spot_stats};

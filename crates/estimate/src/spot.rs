@@ -49,6 +49,47 @@ impl SpotStats {
     }
 }
 
+/// The smallest radius that encloses `target` of the weight of `radii` (`(radius, weight)`
+/// pairs): the radius at which the running sum of the weights, in increasing radius, first
+/// reaches `target`, or the largest radius when rounding keeps the sum below it
+/// (docs/physics.md#spot-statistics). Found by selection instead of a sort (Hoare's FIND,
+/// *Communications of the ACM* 4(7), 1961, with std's `select_nth_unstable_by`): each step
+/// splits the window at its middle radius and keeps the side where the sum reaches the
+/// target, expected linear time against the sort's `n log n`, which was a sixth of a
+/// through-focus scan's time (docs/performance.md, "Changes measured"). `radii` is
+/// reordered.
+fn enclosed_radius(radii: &mut [(f64, f64)], target: f64) -> f64 {
+    let by_radius = |a: &(f64, f64), b: &(f64, f64)| a.0.total_cmp(&b.0);
+    let mut window = radii;
+    // Weight of the pairs known to lie below the window.
+    let mut below = 0.0;
+    loop {
+        if window.len() <= 16 {
+            window.sort_unstable_by(by_radius);
+            for &(r, w) in window.iter() {
+                below += w;
+                if below >= target {
+                    return r;
+                }
+            }
+            return window.last().map_or(0.0, |x| x.0);
+        }
+        let mid = window.len() / 2;
+        let (left, pivot, right) =
+            std::mem::take(&mut window).select_nth_unstable_by(mid, by_radius);
+        let w_left: f64 = left.iter().map(|x| x.1).sum();
+        if below + w_left >= target {
+            window = left;
+            continue;
+        }
+        below += w_left + pivot.1;
+        if below >= target || right.is_empty() {
+            return pivot.0;
+        }
+        window = right;
+    }
+}
+
 /// Statistics of one class of hits about the principal point `principal_px`; `rays_traced`
 /// is the number of rays the hits were drawn from (for the standard errors).
 pub fn class_stats(
@@ -98,18 +139,7 @@ pub fn class_stats(
     };
     let t_hat = Vec2::new(-r_hat.y, r_hat.x);
     let var_along = |u: Vec2| (u.x * u.x * sxx + 2.0 * u.x * u.y * sxy + u.y * u.y * syy).max(0.0);
-    radii.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let ee = |fraction: f64| {
-        let target = fraction * w_sum;
-        let mut acc = 0.0;
-        for &(r, w) in &radii {
-            acc += w;
-            if acc >= target {
-                return r;
-            }
-        }
-        radii.last().map_or(0.0, |x| x.0)
-    };
+    let mut ee = |fraction: f64| enclosed_radius(&mut radii, fraction * w_sum);
     Some(SpotClassStats {
         rays,
         solid_angle_sr: w_sum,
@@ -127,27 +157,22 @@ pub fn class_stats(
     })
 }
 
+/// Statistics of one landing class of a traced spot (for a study that needs one class, it
+/// skips the others' passes and sorts).
+pub fn spot_class_stats(
+    trace: &SpotTrace,
+    class: PathClass,
+    principal_px: Vec2,
+) -> Option<SpotClassStats> {
+    class_stats(&trace.hits, class, principal_px, trace.rays_traced)
+}
+
 /// Statistics of every landing class of a traced spot.
 pub fn spot_stats(trace: &SpotTrace, principal_px: Vec2) -> SpotStats {
     SpotStats {
-        direct: class_stats(
-            &trace.hits,
-            PathClass::Direct,
-            principal_px,
-            trace.rays_traced,
-        ),
-        ghost: class_stats(
-            &trace.hits,
-            PathClass::Ghost,
-            principal_px,
-            trace.rays_traced,
-        ),
-        unreflected: class_stats(
-            &trace.hits,
-            PathClass::Unreflected,
-            principal_px,
-            trace.rays_traced,
-        ),
+        direct: spot_class_stats(trace, PathClass::Direct, principal_px),
+        ghost: spot_class_stats(trace, PathClass::Ghost, principal_px),
+        unreflected: spot_class_stats(trace, PathClass::Unreflected, principal_px),
     }
 }
 
@@ -155,6 +180,50 @@ pub fn spot_stats(trace: &SpotTrace, principal_px: Vec2) -> SpotStats {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    /// The selection gives the radius of the sort-and-scan definition. Weights are small
+    /// integers, so that every partial sum is exact and the two orders of summation give the
+    /// same sums; radii repeat (ties); the targets include 0, each partial sum and beyond the
+    /// total (the largest radius).
+    #[test]
+    fn enclosed_radius_is_the_sorted_scan() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        for case in 0..400 {
+            let n = 1 + case % 97 + (case / 97) * 300;
+            let pairs: Vec<(f64, f64)> = (0..n)
+                .map(|_| {
+                    (
+                        f64::from(rng.random_range(0..(1 + n as u32 / 3))) * 0.25,
+                        f64::from(rng.random_range(0..5u32)),
+                    )
+                })
+                .collect();
+            let mut sorted = pairs.clone();
+            sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let scan = |target: f64| {
+                let mut acc = 0.0;
+                for &(r, w) in &sorted {
+                    acc += w;
+                    if acc >= target {
+                        return r;
+                    }
+                }
+                sorted.last().map_or(0.0, |x| x.0)
+            };
+            let total: f64 = pairs.iter().map(|p| p.1).sum();
+            let mut targets = vec![0.0, 0.5 * total, 0.8 * total, total, total + 1.0];
+            targets.extend((0..20).map(|k| f64::from(k) * total / 19.0));
+            for target in targets {
+                let mut work = pairs.clone();
+                assert_eq!(
+                    enclosed_radius(&mut work, target),
+                    scan(target),
+                    "case {case}, {n} pairs, target {target}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn uniform_ring_statistics_have_closed_forms() {

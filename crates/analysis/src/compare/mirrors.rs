@@ -35,7 +35,7 @@ use crate::unwarp::{
 };
 use crate::viewpoint::ViewpointFit;
 use katoptra_estimate::film::{Layer, render};
-use katoptra_estimate::spot_stats;
+use katoptra_estimate::{spot_class_stats, spot_stats};
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::mirror::QuadricKind;
 use katoptra_optics::{EntrancePupil, MirrorShape, Rig, Vec2, Vec3};
@@ -458,9 +458,12 @@ fn spot_on(rig: &Rig, probe: &PointProbe, sensor_distance: f64, rays: u64) -> Op
     let mut r = rig.clone();
     r.camera.sensor.distance_mm = sensor_distance;
     let trace = trace_spot_in(&r, &probe.region, rays, probe.seed);
-    spot_stats(&trace, r.camera.sensor.principal_point_px)
-        .direct
-        .map(|s| s.rms_px)
+    spot_class_stats(
+        &trace,
+        PathClass::Direct,
+        r.camera.sensor.principal_point_px,
+    )
+    .map(|s| s.rms_px)
 }
 
 /// The focus minimising the mean direct RMS of `probes` (see the module docs).

@@ -10,11 +10,11 @@
 //! so that defocused spots are not clipped by the chip's edge.
 
 use super::{Case, Settings, StudyError, cone_virtual_image};
-use katoptra_estimate::spot_stats;
+use katoptra_estimate::spot_class_stats;
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::{Rig, Vec2};
-use katoptra_trace::ImportanceRegion;
 use katoptra_trace::forward::trace_spot_in;
+use katoptra_trace::{ImportanceRegion, PathClass};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -72,7 +72,11 @@ fn sample(
     let mut r = rig.clone();
     r.camera.sensor.distance_mm = sensor_distance;
     let trace = trace_spot_in(&r, region, rays, seed);
-    let s = spot_stats(&trace, r.camera.sensor.principal_point_px).direct?;
+    let s = spot_class_stats(
+        &trace,
+        PathClass::Direct,
+        r.camera.sensor.principal_point_px,
+    )?;
     Some(FocusSample {
         sensor_distance_mm: sensor_distance,
         focused_object_distance_mm: r.camera.focused_object_distance_mm(),

@@ -9,10 +9,10 @@ pub mod images;
 pub mod resolution;
 pub mod single_viewpoint;
 
-use katoptra_estimate::{SpotClassStats, spot_stats};
+use katoptra_estimate::{SpotClassStats, spot_class_stats};
 use katoptra_optics::{MirrorShape, Rig, Vec3};
 use katoptra_scene::{LoadedScene, load_scene};
-use katoptra_trace::trace_spot;
+use katoptra_trace::{PathClass, trace_spot};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -140,5 +140,9 @@ pub fn focus_on(rig: &Rig, p: &Vec3) -> String {
 /// Spot statistics of the direct class of `w`, `None` when no direct ray lands.
 pub fn direct_spot(rig: &Rig, w: &Vec3, rays: u64, seed: u64) -> Option<SpotClassStats> {
     let trace = trace_spot(rig, w, rays, seed);
-    spot_stats(&trace, rig.camera.sensor.principal_point_px).direct
+    spot_class_stats(
+        &trace,
+        PathClass::Direct,
+        rig.camera.sensor.principal_point_px,
+    )
 }
