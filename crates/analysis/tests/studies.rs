@@ -125,3 +125,56 @@ fn image_difference_of_two_renders_of_one_rig_is_its_noise_floor() {
         "self-comparison: difference {diff:.4}, measured floor {noise:.4}, variance floor {variance_floor:.4}"
     );
 }
+
+/// The studies' unbounded sensor holds every reflected ray of the through-focus scan's most
+/// defocused spots: the Figure 2 rig (lens centre at the tip, whose reflected rays reach the
+/// lens at the steepest slopes of the bundled rigs) focused at 1.05 f, its sensor 21 f behind
+/// the lens, for the focus study's three world points. Rays that reach the lens without a
+/// reflection are left out: at grazing slopes they land metres away, and no study measures
+/// them on this sensor. With the 20,000-pixel pad used before, 1.3 % to 1.7 % of the
+/// reflected weight missed the grid.
+#[test]
+fn the_unbounded_sensor_holds_every_reflected_ray() {
+    use katoptra_analysis::studies::focus::{UNBOUNDED_PAD_PX, unbounded};
+    use katoptra_optics::camera::CameraReject;
+    use katoptra_optics::math::direction_from_az_el;
+    use katoptra_optics::{Ray, Vec2};
+    use katoptra_trace::ImportanceRegion;
+    use katoptra_trace::path::{PathEnd, forward_path};
+    let base = Case::new("fig2", &scene("lin-bajcsy-2001-fig2.json"), &[])
+        .load()
+        .unwrap();
+    let mut rig = unbounded(&base.rig, UNBOUNDED_PAD_PX);
+    let f = rig.camera.lens.focal_length_mm;
+    let u = 1.05 * f;
+    rig.camera.sensor.distance_mm = u * f / (u - f);
+    for el in [2.0f64, 8.0, 14.0] {
+        let w = direction_from_az_el(30f64.to_radians(), el.to_radians()) * 1000.0;
+        let region = ImportanceRegion::build_for_any_sensor_distance(&rig, &w);
+        let (mut landed, mut off) = (0u32, 0u32);
+        let n = 20_000;
+        for i in 0..n {
+            // A fixed low-discrepancy pattern (the R2 sequence) inside each sample's leaf.
+            let g = 1.324_717_957_244_746_f64;
+            let x = (0.5 + f64::from(i) / g).fract();
+            let y = (0.5 + f64::from(i) / (g * g)).fract();
+            let (dir, _) = region.sample((f64::from(i) + 0.5) / f64::from(n), Vec2::new(x, y));
+            if let PathEnd::Leaves {
+                ray, reflections, ..
+            } = forward_path(&rig, Ray::new(w, dir))
+                && reflections > 0
+            {
+                match rig.camera.accept(&ray) {
+                    Ok(_) => landed += 1,
+                    Err(CameraReject::OffSensor) => off += 1,
+                    Err(_) => {}
+                }
+            }
+        }
+        assert!(landed > n / 10, "elevation {el}: only {landed} rays landed");
+        assert_eq!(
+            off, 0,
+            "elevation {el}: {off} reflected rays missed the grid ({landed} landed)"
+        );
+    }
+}

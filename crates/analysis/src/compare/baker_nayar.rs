@@ -26,7 +26,7 @@
 //! Monte Carlo spot (`trace_spot`) at the best `v` cross-checks the grid (its hull area).
 
 use super::{COMPARE_STUDY, CompareSettings, golden_min};
-use crate::studies::focus::unbounded;
+use crate::studies::focus::{UNBOUNDED_PAD_PX, unbounded};
 use crate::studies::{Case, StudyError};
 use katoptra_optics::math::reflect;
 use katoptra_optics::mirror::QuadricKind;
@@ -474,7 +474,7 @@ pub fn run(scene_path: &Path, settings: &CompareSettings) -> Result<BakerNayarSt
             .atan2(r.dot(&to_pinhole))
             .to_degrees()
     };
-    let rig = unbounded(&scene.rig, 20_000);
+    let rig = unbounded(&scene.rig, UNBOUNDED_PAD_PX);
     let quick = settings.study.quick;
     let n = if quick { 101 } else { 301 };
     let raster = if quick { 256 } else { 768 };

@@ -25,7 +25,7 @@
 //!   fitted model, every rig on the same panorama grid.
 
 use super::{COMPARE_STUDY, CompareSettings, golden_min, slug};
-use crate::studies::focus::unbounded;
+use crate::studies::focus::{UNBOUNDED_PAD_PX, unbounded};
 use crate::studies::resolution::{self, ResolutionStudy};
 use crate::studies::single_viewpoint::{ViewpointRow, viewpoint};
 use crate::studies::{Case, StudyError};
@@ -46,7 +46,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 /// Pixels added on every side of the sensor for spot measurements.
-const PAD_PX: u32 = 20_000;
+const PAD_PX: u32 = UNBOUNDED_PAD_PX;
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct BestFocus {

@@ -49,6 +49,15 @@ pub struct FocusStudy {
     pub curves: Vec<ThroughFocus>,
 }
 
+/// Pixels added on every side of the sensor for the studies' unbounded sensor: 200,000
+/// (2.2 m at an 11 um pitch). The 20,000 used before left 1.3 % to 1.7 % of the reflected
+/// weight of the Figure 2 rig's most defocused through-focus spots (focused at 1.05 f, the
+/// sensor 21 f behind the lens) off the grid, so their RMS was a clipped spot's;
+/// `tests/studies.rs::the_unbounded_sensor_holds_every_reflected_ray` checks that none
+/// misses this one. Only rays that reach the lens unreflected, at grazing slopes, still land
+/// beyond it.
+pub const UNBOUNDED_PAD_PX: u32 = 200_000;
+
 /// The rig with its pixel grid extended by `pad` pixels on every side (pixel coordinates of
 /// the original grid shift by `pad`).
 pub fn unbounded(rig: &Rig, pad: u32) -> Rig {
@@ -102,7 +111,7 @@ pub fn through_focus(
     seed: u64,
 ) -> Result<ThroughFocus, StudyError> {
     let scene = case.load()?;
-    let rig = unbounded(&scene.rig, 20_000);
+    let rig = unbounded(&scene.rig, UNBOUNDED_PAD_PX);
     let f = rig.camera.lens.focal_length_mm;
     let w = direction_from_az_el(az_deg.to_radians(), el_deg.to_radians()) * distance;
     let to_sensor = |object_distance: f64| object_distance * f / (object_distance - f);

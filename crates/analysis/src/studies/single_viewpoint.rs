@@ -13,7 +13,7 @@
 //! offset pupil (radius `e sin 2b` at `z = -e cos 2b`, docs/physics.md#cone).
 
 use super::{Case, Settings, StudyError, cone_virtual_image, direct_spot, focus_on};
-use crate::studies::focus::unbounded;
+use crate::studies::focus::{UNBOUNDED_PAD_PX, unbounded};
 use crate::studies::ghosts::pixel_at_radius;
 use crate::viewpoint::{ViewpointFit, WeightedLine, fit_lines};
 use katoptra_optics::math::direction_from_az_el;
@@ -126,7 +126,6 @@ pub fn along_ray(
     seed: u64,
 ) -> Result<AlongRay, StudyError> {
     let base = case.load()?;
-    let pad = 20_000u32;
     let mut points = Vec::new();
     for (k, &d) in distances.iter().enumerate() {
         let w = direction_from_az_el(az.to_radians(), el.to_radians()) * d;
@@ -136,7 +135,7 @@ pub fn along_ray(
                 .with(case.name.clone(), &[focus_on(&base.rig, &image)])
                 .load()?
                 .rig,
-            pad,
+            UNBOUNDED_PAD_PX,
         );
         let s = direct_spot(
             &rig,
@@ -145,7 +144,8 @@ pub fn along_ray(
             seed ^ (k as u64 * 0x1000_0001),
         )
         .map(|mut s| {
-            s.centroid_px = [s.centroid_px[0] - pad as f64, s.centroid_px[1] - pad as f64];
+            let pad = f64::from(UNBOUNDED_PAD_PX);
+            s.centroid_px = [s.centroid_px[0] - pad, s.centroid_px[1] - pad];
             s
         });
         points.push(AlongRayPoint {
