@@ -45,9 +45,6 @@ use katoptra_trace::{ImportanceRegion, PathClass};
 use rayon::prelude::*;
 use serde::Serialize;
 
-/// Pixels added on every side of the sensor for spot measurements.
-const PAD_PX: u32 = UNBOUNDED_PAD_PX;
-
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct BestFocus {
     /// Object distance from the lens in focus (mm) and the sensor distance it gives.
@@ -609,7 +606,7 @@ pub fn run(
         let model0 = rig_model(&scene.rig, settings, seed(1))
             .ok_or_else(|| err("no pixel sees the world through the mirror".into()))?;
         let elevations = blur_elevations(&fov(&model0), settings.elevations);
-        let rig_u = unbounded(&scene.rig, PAD_PX);
+        let rig_u = unbounded(&scene.rig, UNBOUNDED_PAD_PX);
         let probes: Vec<PointProbe> = elevations
             .iter()
             .enumerate()
@@ -635,10 +632,10 @@ pub fn run(
             err("no pixel sees the world through the mirror at best focus".into())
         })?;
         let fov = fov(&model);
-        let frig_u = unbounded(&fscene.rig, PAD_PX);
+        let frig_u = unbounded(&fscene.rig, UNBOUNDED_PAD_PX);
         let chip = &fscene.rig.camera.sensor;
         let on_chip = |p: Vec2| {
-            let q = p - Vec2::new(PAD_PX as f64, PAD_PX as f64);
+            let q = p - Vec2::repeat(f64::from(UNBOUNDED_PAD_PX));
             chip.contains_pixel(q)
         };
         // Blur, ghosts and brightness at best focus (fresh seeds, more rays).
