@@ -28,14 +28,14 @@ use super::{COMPARE_STUDY, CompareSettings, golden_min, slug};
 use crate::studies::focus::{UNBOUNDED_PAD_PX, unbounded};
 use crate::studies::resolution::{self, ResolutionStudy};
 use crate::studies::single_viewpoint::{ViewpointRow, viewpoint};
-use crate::studies::{Case, StudyError};
+use crate::studies::{Case, StudyError, direct_spot_in};
 use crate::unwarp::{
     FitOptions, ImageGeometry, OmniImage, PaperFocal, PaperModel, RgbImage, StudyImage,
     UnwarpModel, View, fit_model, unwarp,
 };
 use crate::viewpoint::ViewpointFit;
 use katoptra_estimate::film::{Layer, render};
-use katoptra_estimate::{spot_class_stats, spot_stats};
+use katoptra_estimate::spot_stats;
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::mirror::QuadricKind;
 use katoptra_optics::{EntrancePupil, MirrorShape, Rig, Vec2, Vec3};
@@ -454,13 +454,7 @@ struct PointProbe {
 fn spot_on(rig: &Rig, probe: &PointProbe, sensor_distance: f64, rays: u64) -> Option<f64> {
     let mut r = rig.clone();
     r.camera.sensor.distance_mm = sensor_distance;
-    let trace = trace_spot_in(&r, &probe.region, rays, probe.seed);
-    spot_class_stats(
-        &trace,
-        PathClass::Direct,
-        r.camera.sensor.principal_point_px,
-    )
-    .map(|s| s.rms_px)
+    direct_spot_in(&r, &probe.region, rays, probe.seed).map(|s| s.rms_px)
 }
 
 /// The focus minimising the mean direct RMS of `probes` (see the module docs).

@@ -9,12 +9,10 @@
 //! unbounded sensor (same pitch and pixel coordinates, the grid extended far beyond the chip)
 //! so that defocused spots are not clipped by the chip's edge.
 
-use super::{Case, Settings, StudyError, cone_virtual_image};
-use katoptra_estimate::spot_class_stats;
+use super::{Case, Settings, StudyError, cone_virtual_image, direct_spot_in};
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::{Rig, Vec2};
-use katoptra_trace::forward::trace_spot_in;
-use katoptra_trace::{ImportanceRegion, PathClass};
+use katoptra_trace::ImportanceRegion;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -80,12 +78,7 @@ fn sample(
 ) -> Option<FocusSample> {
     let mut r = rig.clone();
     r.camera.sensor.distance_mm = sensor_distance;
-    let trace = trace_spot_in(&r, region, rays, seed);
-    let s = spot_class_stats(
-        &trace,
-        PathClass::Direct,
-        r.camera.sensor.principal_point_px,
-    )?;
+    let s = direct_spot_in(&r, region, rays, seed)?;
     Some(FocusSample {
         sensor_distance_mm: sensor_distance,
         focused_object_distance_mm: r.camera.focused_object_distance_mm(),

@@ -12,7 +12,8 @@ pub mod single_viewpoint;
 use katoptra_estimate::{SpotClassStats, spot_class_stats};
 use katoptra_optics::{MirrorShape, Rig, Vec3};
 use katoptra_scene::{LoadedScene, load_scene};
-use katoptra_trace::{PathClass, trace_spot};
+use katoptra_trace::forward::trace_spot_in;
+use katoptra_trace::{ImportanceRegion, PathClass};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -139,7 +140,18 @@ pub fn focus_on(rig: &Rig, p: &Vec3) -> String {
 
 /// Spot statistics of the direct class of `w`, `None` when no direct ray lands.
 pub fn direct_spot(rig: &Rig, w: &Vec3, rays: u64, seed: u64) -> Option<SpotClassStats> {
-    let trace = trace_spot(rig, w, rays, seed);
+    direct_spot_in(rig, &ImportanceRegion::build(rig, w), rays, seed)
+}
+
+/// As [`direct_spot`], tracing the world point of a given region (e.g. one built for any
+/// sensor distance and reused along a through-focus scan).
+pub fn direct_spot_in(
+    rig: &Rig,
+    region: &ImportanceRegion,
+    rays: u64,
+    seed: u64,
+) -> Option<SpotClassStats> {
+    let trace = trace_spot_in(rig, region, rays, seed);
     spot_class_stats(
         &trace,
         PathClass::Direct,
