@@ -18,7 +18,7 @@
 //! the evaluation says why in its notes. No value is ever NaN or infinite.
 
 use crate::viewpoint::{ViewpointFit, WeightedLine, fit_lines};
-use katoptra_estimate::footprint::{angle_stats, class_directions_deg, class_fraction, quantile};
+use katoptra_estimate::footprint::{angle_stats, class_directions_deg, class_fraction, quantiles};
 use katoptra_estimate::{SpotClassStats, spot_stats};
 use katoptra_optics::math::wrap_angle;
 use katoptra_optics::{Rig, Vec2, Vec3};
@@ -630,8 +630,8 @@ fn footprint_class(trace: &FootprintTrace, class: PathClass) -> FootprintClass {
             .iter()
             .map(|o| wrap_angle((o - a.circular_mean).to_radians()).to_degrees())
             .collect();
-        centred.sort_by(f64::total_cmp);
-        quantile(&centred, 0.95) - quantile(&centred, 0.05)
+        let [q05, q95] = quantiles(&mut centred, [0.05, 0.95]);
+        q95 - q05
     });
     FootprintClass {
         rays,

@@ -41,10 +41,57 @@ pub struct FootprintStats {
 /// Quantile by linear interpolation between order statistics (Hyndman and Fan 1996,
 /// definition 7, the default of R and numpy). `sorted` must be sorted and non-empty.
 pub fn quantile(sorted: &[f64], q: f64) -> f64 {
-    let h = (sorted.len() - 1) as f64 * q;
+    let (lo, hi, frac) = quantile_ranks(sorted.len(), q);
+    interpolate(sorted[lo], sorted[hi], frac)
+}
+
+/// The two order statistics (0-based ranks) definition 7 interpolates between for `n`
+/// values, and the weight of the upper one.
+fn quantile_ranks(n: usize, q: f64) -> (usize, usize, f64) {
+    let h = (n - 1) as f64 * q;
     let lo = h.floor() as usize;
-    let hi = (lo + 1).min(sorted.len() - 1);
-    sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
+    (lo, (lo + 1).min(n - 1), h - lo as f64)
+}
+
+fn interpolate(lower: f64, upper: f64, frac: f64) -> f64 {
+    lower + frac * (upper - lower)
+}
+
+/// [`quantile`] at each of `qs` (in [0, 1]; fastest ascending) of `values`, which need not
+/// be sorted and are reordered, by selection instead of a sort (Hoare's FIND,
+/// *Communications of the ACM* 4(7), 1961, with std's `select_nth_unstable_by`): each rank
+/// is selected in the part of the slice above the previous one, and the next rank up is
+/// the minimum of what lies above it. The same bits as `quantile` over the values sorted by
+/// `f64::total_cmp`: an order statistic of a total order is one value, whichever
+/// algorithm finds it. Expected linear time; the sort was 40 % of `footprint_stats`
+/// (docs/performance.md, "Changes measured"). `values` must be non-empty.
+pub fn quantiles<const N: usize>(values: &mut [f64], qs: [f64; N]) -> [f64; N] {
+    let n = values.len();
+    // When `fixed > 0`, rank `fixed - 1` holds its order statistic and `values[fixed..]`
+    // exactly the values ranked above it.
+    let mut fixed = 0;
+    qs.map(|q| {
+        let (lo, hi, frac) = quantile_ranks(n, q);
+        if lo + 1 != fixed {
+            if lo + 1 < fixed {
+                // Below the last rank selected (`qs` not ascending): select afresh.
+                fixed = 0;
+            }
+            values[fixed..].select_nth_unstable_by(lo - fixed, f64::total_cmp);
+            fixed = lo + 1;
+        }
+        let upper = if hi > lo {
+            // `values[lo + 1..]` holds exactly the values ranked above `lo`.
+            values[lo + 1..]
+                .iter()
+                .copied()
+                .min_by(f64::total_cmp)
+                .unwrap_or(values[lo])
+        } else {
+            values[lo]
+        };
+        interpolate(values[lo], upper, frac)
+    })
 }
 
 /// Statistics of angles in degrees; `None` when empty.
@@ -63,15 +110,15 @@ pub fn angle_stats(mut values_deg: Vec<f64>) -> Option<AngleStats> {
     } else {
         s.atan2(c).to_degrees()
     };
-    values_deg.sort_by(f64::total_cmp);
+    let [q05, q10, q50, q90, q95] = quantiles(&mut values_deg, [0.05, 0.10, 0.50, 0.90, 0.95]);
     Some(AngleStats {
         mean,
         circular_mean,
-        q05: quantile(&values_deg, 0.05),
-        q10: quantile(&values_deg, 0.10),
-        q50: quantile(&values_deg, 0.50),
-        q90: quantile(&values_deg, 0.90),
-        q95: quantile(&values_deg, 0.95),
+        q05,
+        q10,
+        q50,
+        q90,
+        q95,
     })
 }
 
@@ -95,18 +142,22 @@ pub fn class_directions_deg(trace: &FootprintTrace, class: PathClass) -> Vec<(f6
     ) {
         return Vec::new();
     }
-    trace
-        .samples
-        .iter()
-        .filter(|s| s.fate.class() == class)
-        .map(|s| {
-            let w = s.world_ray.dir;
-            (
-                wrap_angle(azimuth(&w) - trace.image_azimuth).to_degrees(),
-                elevation(&w).to_degrees(),
-            )
-        })
-        .collect()
+    // Sized by the class's count, so that it is not grown (and copied) as it fills.
+    let mut directions = Vec::with_capacity(trace.counts.rays_of(class) as usize);
+    directions.extend(
+        trace
+            .samples
+            .iter()
+            .filter(|s| s.fate.class() == class)
+            .map(|s| {
+                let w = s.world_ray.dir;
+                (
+                    wrap_angle(azimuth(&w) - trace.image_azimuth).to_degrees(),
+                    elevation(&w).to_degrees(),
+                )
+            }),
+    );
+    directions
 }
 
 fn class_stats(trace: &FootprintTrace, class: PathClass) -> FootprintClassStats {
@@ -141,6 +192,43 @@ mod tests {
         assert!((quantile(&v, 0.05) - 1.45).abs() < 1e-12);
         assert!((quantile(&v, 0.5) - 5.5).abs() < 1e-12);
         assert!((quantile(&v, 0.95) - 9.55).abs() < 1e-12);
+    }
+
+    /// Selection gives the bits of the sort: sets of 1 to 2,000 values with many ties,
+    /// both zeros and infinities, at quantiles ascending, repeated, out of order and at the
+    /// ends. Fails when the next rank up is taken from the wrong part of the slice or when
+    /// an out-of-order quantile reuses the last selection.
+    #[test]
+    fn selected_quantiles_are_the_sorted_ones() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        let qs = [
+            0.0, 0.05, 0.05, 0.1, 0.37, 0.5, 0.9, 0.95, 1.0, 0.2, 0.999, 0.0,
+        ];
+        for case in 0..300 {
+            let n = 1 + case % 50 + (case / 50) * 400;
+            let values: Vec<f64> = (0..n)
+                .map(|_| match rng.random_range(0..20u32) {
+                    0 => 0.0,
+                    1 => -0.0,
+                    2 => f64::INFINITY,
+                    3 => f64::NEG_INFINITY,
+                    k => f64::from(rng.random_range(0..(1 + n as u32 / 4))) * 0.5 - f64::from(k),
+                })
+                .collect();
+            let mut sorted = values.clone();
+            sorted.sort_by(f64::total_cmp);
+            let mut scratch = values.clone();
+            let got = quantiles(&mut scratch, qs);
+            for (q, g) in qs.iter().zip(got) {
+                let want = quantile(&sorted, *q);
+                assert_eq!(
+                    g.to_bits(),
+                    want.to_bits(),
+                    "n {n}, q {q}: selected {g}, sorted {want}"
+                );
+            }
+        }
     }
 
     #[test]
