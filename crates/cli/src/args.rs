@@ -14,6 +14,22 @@ impl Problems {
         self.0.push(format!("{flag}: {message}"));
     }
 
+    /// Whether the elevation of an `AZ_DEG,EL_DEG` direction lies in [-90, 90] (BRIEF's
+    /// conventions: elevation = asin(-z/|p|); an azimuth may be any angle); pushes the
+    /// problem when it does not. The sweep's `point.elevation_deg` axis holds its values to
+    /// the same range.
+    pub fn elevation_in_range(&mut self, flag: &str, direction_deg: &[f64]) -> bool {
+        let el = direction_deg[1];
+        let ok = (-90.0..=90.0).contains(&el);
+        if !ok {
+            self.push(
+                flag,
+                format!("the elevation must be in [-90, 90], got {el}"),
+            );
+        }
+        ok
+    }
+
     /// `n` comma-separated finite numbers.
     pub fn numbers(&mut self, flag: &str, value: &str, n: usize, what: &str) -> Option<Vec<f64>> {
         let parts: Vec<&str> = value.split(',').map(str::trim).collect();

@@ -16,7 +16,7 @@ pub struct SpotArgs {
     pub scene: PathBuf,
     /// World direction from the system origin (the mirror's viewpoint): azimuth and
     /// elevation in degrees (BRIEF: azimuth = atan2(y, x), elevation = asin(-z/|p|), positive
-    /// toward the camera side). Use with --distance-mm.
+    /// toward the camera side; the elevation in [-90, 90]). Use with --distance-mm.
     #[arg(long, value_name = "AZ_DEG,EL_DEG", allow_hyphen_values = true)]
     pub direction: Option<String>,
     /// Distance of the world point from the system origin (mm). Use with --direction.
@@ -63,7 +63,9 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
     let mut direction = None;
     let point = match (&args.direction, &args.distance_mm, &args.point_mm) {
         (Some(d), Some(r), None) => {
-            let dir = p.numbers("--direction", d, 2, "AZ_DEG,EL_DEG (two numbers)");
+            let dir = p
+                .numbers("--direction", d, 2, "AZ_DEG,EL_DEG (two numbers)")
+                .filter(|dir| p.elevation_in_range("--direction", dir));
             let dist = p.number("--distance-mm", r);
             if let Some(dist) = dist
                 && dist <= 0.0

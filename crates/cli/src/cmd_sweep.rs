@@ -218,13 +218,8 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
     {
         p.push("--distance-mm", format!("must be > 0, got {}", d[0]));
     }
-    if let Some(d) = &direction
-        && !(-90.0..=90.0).contains(&d[1])
-    {
-        p.push(
-            "--point-dir",
-            format!("the elevation must be in [-90, 90], got {}", d[1]),
-        );
+    if let Some(d) = &direction {
+        p.elevation_in_range("--point-dir", d);
     }
     let rays = args
         .rays

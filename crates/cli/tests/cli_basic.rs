@@ -185,6 +185,66 @@ fn missing_world_point_and_point_inside_the_mirror() {
     ));
 }
 
+/// An elevation beyond a pole (|EL| > 90 deg) names a point at another azimuth; `spot`
+/// refuses it as `sweep --point-dir` does, instead of echoing the elevation given beside the
+/// point it traced. The poles themselves are directions.
+#[test]
+fn an_elevation_beyond_a_pole_is_refused() {
+    for (command, flag) in [("spot", "--direction"), ("sweep", "--point-dir")] {
+        let mut args = vec![command, FIG3, flag, "30,95", "--distance-mm", "1000"];
+        if command == "sweep" {
+            args.extend([
+                "--vary",
+                "camera.stop.f_number=8,11",
+                "--metric",
+                "spot_rms_px",
+            ]);
+            args.extend(["-o", "/tmp/katoptra-never-written.csv"]);
+        }
+        let out = katoptra(&args);
+        assert_eq!(out.status.code(), Some(2), "{command}");
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            e.contains(&format!(
+                "{flag}: the elevation must be in [-90, 90], got 95"
+            )),
+            "{command}: {e}"
+        );
+    }
+    let out = katoptra(&[
+        "sweep",
+        FIG3,
+        "--point-dir",
+        "30,0",
+        "--distance-mm",
+        "1000",
+        "--vary",
+        "point.elevation_deg=80,-90.5",
+        "--metric",
+        "spot_rms_px",
+        "-o",
+        "/tmp/katoptra-never-written.csv",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("--vary point.elevation_deg: must be in [-90, 90], got -90.5"),
+        "{e}"
+    );
+    let pole = katoptra(&[
+        "spot",
+        FIG3,
+        "--direction",
+        "30,-90",
+        "--distance-mm",
+        "1000",
+        "--rays",
+        "1000",
+        "--json",
+    ]);
+    assert_eq!(pole.status.code(), Some(0));
+}
+
 #[test]
 fn check_and_schema_print_json() {
     let v = json(&katoptra(&["check", FIG3, "--json"]));
