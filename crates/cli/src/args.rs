@@ -4,12 +4,38 @@
 use crate::Failure;
 use katoptra_scene::LoadedScene;
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 /// Collects problems with flags.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Problems(pub Vec<String>);
 
+/// Problems with the global flags (`--threads`), found by `main` before the command runs.
+static GLOBAL_PROBLEMS: OnceLock<Vec<String>> = OnceLock::new();
+
+/// Records the global flags' problems; every `Problems` made afterwards starts with them, so
+/// that a command reports them together with its own and writes nothing (called once, by
+/// `main`).
+pub fn set_global_problems(problems: Vec<String>) {
+    let _ = GLOBAL_PROBLEMS.set(problems);
+}
+
+impl Default for Problems {
+    fn default() -> Self {
+        Problems(GLOBAL_PROBLEMS.get().cloned().unwrap_or_default())
+    }
+}
+
 impl Problems {
+    /// `Err(Failure::Input)` with every problem when there is one.
+    pub fn into_result(self) -> Result<(), Failure> {
+        if self.0.is_empty() {
+            Ok(())
+        } else {
+            Err(Failure::Input(self.0))
+        }
+    }
+
     pub fn push(&mut self, flag: &str, message: impl std::fmt::Display) {
         self.0.push(format!("{flag}: {message}"));
     }
@@ -85,16 +111,22 @@ impl Problems {
         }
     }
 
-    /// An image side in pixels: a positive integer of at most `max`.
-    pub fn pixels(&mut self, flag: &str, value: &str, max: u64) -> Option<u32> {
+    /// A positive integer of at most `max`.
+    pub fn positive_integer_at_most(&mut self, flag: &str, value: &str, max: u64) -> Option<u64> {
         match self.positive_integer(flag, value) {
-            Some(v) if v <= max => u32::try_from(v).ok(),
+            Some(v) if v <= max => Some(v),
             Some(v) => {
                 self.push(flag, format!("must be at most {max}, got {v}"));
                 None
             }
             None => None,
         }
+    }
+
+    /// An image side in pixels: a positive integer of at most `max`.
+    pub fn pixels(&mut self, flag: &str, value: &str, max: u64) -> Option<u32> {
+        self.positive_integer_at_most(flag, value, max.min(u32::MAX.into()))
+            .and_then(|v| u32::try_from(v).ok())
     }
 
     pub fn integer(&mut self, flag: &str, value: &str) -> Option<u64> {

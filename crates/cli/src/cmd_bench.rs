@@ -3,6 +3,7 @@
 //! docs/performance.md says what each case does and how to reproduce the figures).
 
 use crate::Failure;
+use crate::args::Problems;
 use katoptra_optics::Vec2;
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_scene::LoadedScene;
@@ -46,9 +47,10 @@ pub struct BenchArgs {
     /// Run only these cases (repeatable): trace_analytic, trace_mesh, spot, footprint, render.
     #[arg(long = "case", value_name = "NAME")]
     pub cases: Vec<String>,
-    /// Timed repetitions of each case and thread count; the median is reported.
-    #[arg(long, value_name = "N", default_value_t = 3)]
-    pub reps: u32,
+    /// Timed repetitions of each case and thread count (default 3, at most 1000); the median
+    /// is reported.
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    pub reps: Option<String>,
     /// Also time the general one-ray-at-a-time path of the analytic chain
     /// (`trace_analytic_scalar`), for comparison with the packet kernel.
     #[arg(long)]
@@ -58,18 +60,22 @@ pub struct BenchArgs {
     pub stock_bvh: bool,
     /// `trace_mesh` with this tessellation (azimuth x height segments) instead of 512 x 64,
     /// for scaling studies (e.g. `--mesh-segments 2048x128`).
-    #[arg(long = "mesh-segments", value_name = "AZxH")]
+    #[arg(
+        long = "mesh-segments",
+        value_name = "AZxH",
+        allow_hyphen_values = true
+    )]
     pub mesh_segments: Option<String>,
     /// Rays in the `trace_analytic` and `trace_mesh` bundle (default 4,000,000), for
     /// scaling studies.
-    #[arg(long = "bundle-rays", value_name = "N")]
-    pub bundle_rays: Option<usize>,
+    #[arg(long = "bundle-rays", value_name = "N", allow_hyphen_values = true)]
+    pub bundle_rays: Option<String>,
     /// `render` at N x N pixels instead of 512 x 512, for scaling studies.
-    #[arg(long = "render-px", value_name = "N")]
-    pub render_px: Option<u32>,
+    #[arg(long = "render-px", value_name = "N", allow_hyphen_values = true)]
+    pub render_px: Option<String>,
     /// `render` with N samples per pixel instead of 64, for scaling studies.
-    #[arg(long = "render-spp", value_name = "N")]
-    pub render_spp: Option<u32>,
+    #[arg(long = "render-spp", value_name = "N", allow_hyphen_values = true)]
+    pub render_spp: Option<String>,
 }
 
 /// Timings of repeated runs: wall-clock seconds, and CPU seconds of all of the process's
@@ -287,15 +293,103 @@ fn fig3_scene() -> Result<LoadedScene, Failure> {
     )?)
 }
 
-pub fn run(args: BenchArgs) -> Result<(), Failure> {
+/// The timed repetitions of each case and thread count when `--reps` is not given.
+const DEFAULT_REPS: u32 = 3;
+/// The largest `--reps`.
+const MAX_REPS: u64 = 1000;
+/// The largest `--bundle-rays`: the bundle and its results take about 80 bytes a ray
+/// (maximum resident set 76 MB at 1 million rays, 634 MB at 8 million), so 8 GB.
+const MAX_BUNDLE_RAYS: u64 = 100_000_000;
+/// The largest `--render-px`.
+const MAX_RENDER_PX: u64 = 16384;
+/// The largest `--mesh-segments` product: 1024 x 1024 quads, 2 million triangles, some
+/// 20 million BVH fragments (a few GB), beyond which the build would exhaust memory.
+const MAX_MESH_QUADS: u64 = 1 << 20;
+
+/// The flags' values, every one checked before any case runs.
+struct Settings {
+    reps: u32,
+    mesh_segments: (u32, u32),
+    bundle_rays: usize,
+    render_px: u32,
+    render_spp: u32,
+}
+
+/// Checks every flag of `args` (and the global `--threads`), reporting all problems at once.
+fn settings(args: &BenchArgs) -> Result<Settings, Failure> {
+    let mut p = Problems::default();
     for c in &args.cases {
         if !CASES.contains(&c.as_str()) {
-            return Err(Failure::Input(vec![format!(
-                "--case: unknown case {c:?} (cases: {})",
-                CASES.join(", ")
-            )]));
+            p.push(
+                "--case",
+                format!("unknown case {c:?} (cases: {})", CASES.join(", ")),
+            );
         }
     }
+    let mut count = |flag: &str, value: &Option<String>, default: u64, max: u64| match value {
+        None => Some(default),
+        Some(v) => p.positive_integer_at_most(flag, v, max),
+    };
+    let reps = count("--reps", &args.reps, DEFAULT_REPS.into(), MAX_REPS);
+    let bundle_rays = count(
+        "--bundle-rays",
+        &args.bundle_rays,
+        wl::BUNDLE_RAYS as u64,
+        MAX_BUNDLE_RAYS,
+    );
+    let render_px = count(
+        "--render-px",
+        &args.render_px,
+        RENDER_PX.into(),
+        MAX_RENDER_PX,
+    );
+    let render_spp = count(
+        "--render-spp",
+        &args.render_spp,
+        RENDER_SPP.into(),
+        u32::MAX.into(),
+    );
+    let mesh_segments = match &args.mesh_segments {
+        None => Some(wl::MESH_SEGMENTS),
+        Some(text) => {
+            let parsed = text
+                .split_once(['x', 'X'])
+                .and_then(|(a, b)| Some((a.trim().parse().ok()?, b.trim().parse().ok()?)))
+                .filter(|&(a, b): &(u32, u32)| {
+                    a >= 3 && b >= 1 && u64::from(a) * u64::from(b) <= MAX_MESH_QUADS
+                });
+            if parsed.is_none() {
+                p.push(
+                    "--mesh-segments",
+                    format!(
+                        "expected AZxH with AZ >= 3, H >= 1 and AZ * H <= {MAX_MESH_QUADS} \
+                         (about 2 million triangles; the BVH's fragments take about 1 kB \
+                         each), got {text:?}"
+                    ),
+                );
+            }
+            parsed
+        }
+    };
+    match (reps, mesh_segments, bundle_rays, render_px, render_spp) {
+        (Some(reps), Some(mesh_segments), Some(bundle_rays), Some(render_px), Some(render_spp))
+            if p.0.is_empty() =>
+        {
+            // Each is at most its limit above, which fits the narrower type.
+            Ok(Settings {
+                reps: u32::try_from(reps).unwrap_or(u32::MAX),
+                mesh_segments,
+                bundle_rays: usize::try_from(bundle_rays).unwrap_or(usize::MAX),
+                render_px: u32::try_from(render_px).unwrap_or(u32::MAX),
+                render_spp: u32::try_from(render_spp).unwrap_or(u32::MAX),
+            })
+        }
+        _ => Err(Failure::Input(p.0)),
+    }
+}
+
+pub fn run(args: BenchArgs) -> Result<(), Failure> {
+    let flags = settings(&args)?;
     let wanted = |c: &str| args.cases.is_empty() || args.cases.iter().any(|x| x == c);
     let all = rayon::current_num_threads();
     let mut thread_counts = vec![1];
@@ -343,7 +437,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     let bundle = if need_bundle {
         pools[pools.len() - 1]
             .1
-            .install(|| wl::forward_bundle(args.bundle_rays.unwrap_or(wl::BUNDLE_RAYS), SEED))
+            .install(|| wl::forward_bundle(flags.bundle_rays, SEED))
     } else {
         katoptra_trace::batch::RayBuffer::default()
     };
@@ -363,7 +457,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     };
     if wanted("trace_analytic") {
         let rig = wl::peer_rig();
-        for (n, t, s) in time_pools(args.reps, &pools, || {
+        for (n, t, s) in time_pools(flags.reps, &pools, || {
             wl::trace_bundle(&rig, &bundle, wl::Kernel::Packet)
         }) {
             emit(
@@ -382,7 +476,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     }
     if args.scalar {
         let rig = wl::peer_rig();
-        for (n, t, s) in time_pools(args.reps, &pools, || {
+        for (n, t, s) in time_pools(flags.reps, &pools, || {
             wl::trace_bundle(&rig, &bundle, wl::Kernel::Scalar)
         }) {
             emit(
@@ -399,28 +493,8 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             );
         }
     }
-    /// The largest `--mesh-segments` product: 1024 x 1024 quads, 2 million triangles, some
-    /// 20 million BVH fragments (a few GB), beyond which the build would exhaust memory.
-    const MAX_MESH_QUADS: u64 = 1 << 20;
     if wanted("trace_mesh") {
-        let (az, h) = match &args.mesh_segments {
-            None => wl::MESH_SEGMENTS,
-            Some(text) => {
-                let parsed = text
-                    .split_once(['x', 'X'])
-                    .and_then(|(a, b)| Some((a.trim().parse().ok()?, b.trim().parse().ok()?)))
-                    .filter(|&(a, b): &(u32, u32)| {
-                        a >= 3 && b >= 1 && u64::from(a) * u64::from(b) <= MAX_MESH_QUADS
-                    });
-                parsed.ok_or_else(|| {
-                    Failure::Input(vec![format!(
-                        "--mesh-segments: expected AZxH with AZ >= 3, H >= 1 and AZ * H <= \
-                         {MAX_MESH_QUADS} (about 2 million triangles; the BVH's fragments \
-                         take about 1 kB each), got {text:?}"
-                    )])
-                })?
-            }
-        };
+        let (az, h) = flags.mesh_segments;
         // The build of the tree the casts go through: the fragment BVH, and with
         // `--stock-bvh` parry's own as well (`set_stock_bvh` builds it).
         let t_build = Instant::now();
@@ -458,8 +532,8 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         });
         // The camera ray's cast alone, timed the same way, so that the two casts' shares are
         // known (docs/performance.md compares each with Embree's).
-        let first = time_pools(args.reps, &pools, || wl::first_casts(&rig, &bundle));
-        for ((n, t, s), (_, t1, hits)) in time_pools(args.reps, &pools, || {
+        let first = time_pools(flags.reps, &pools, || wl::first_casts(&rig, &bundle));
+        for ((n, t, s), (_, t1, hits)) in time_pools(flags.reps, &pools, || {
             wl::trace_bundle(&rig, &bundle, wl::Kernel::Packet)
         })
         .into_iter()
@@ -519,7 +593,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             FIG3_SPOT_OVERRIDES.join(", ")
         );
         if wanted("spot") {
-            for (n, t, trace) in time_pools(args.reps, &pools, || {
+            for (n, t, trace) in time_pools(flags.reps, &pools, || {
                 trace_spot(&scene.rig, &point, SPOT_RAYS, SEED)
             }) {
                 let accepted = trace.hits.len() as u64;
@@ -568,7 +642,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
                 all.install(|| traced(&mut locked()));
             }
             for (n, t, (rays_traced, counts)) in
-                time_pools(args.reps, &pools, || traced(&mut locked()))
+                time_pools(flags.reps, &pools, || traced(&mut locked()))
             {
                 emit(
                     result(
@@ -596,13 +670,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         }
     }
     if wanted("render") {
-        let render_px = args.render_px.unwrap_or(RENDER_PX);
-        let render_spp = args.render_spp.unwrap_or(RENDER_SPP);
-        if render_px == 0 || render_spp == 0 {
-            return Err(Failure::Input(vec![
-                "--render-px and --render-spp: must be at least 1".to_string(),
-            ]));
-        }
+        let (render_px, render_spp) = (flags.render_px, flags.render_spp);
         // The Figure 3 scene as it is (its default world, focus and stop), the sensor
         // resampled to 512 x 512 pixels of the same physical size (`resampled_sensor`: the
         // pitches become 768 x 11 um / 512 by 493 x 13 um / 512), 64 samples per pixel.
@@ -615,7 +683,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             window: PixelWindow::full(&rig.camera.sensor),
         };
         let samples = render_px as u64 * render_px as u64 * render_spp as u64;
-        for (n, t, film) in time_pools(args.reps, &pools, || {
+        for (n, t, film) in time_pools(flags.reps, &pools, || {
             katoptra_estimate::render(&rig, &scene.world, &settings, &|_| {})
         }) {
             emit(

@@ -51,14 +51,11 @@ const MAX_RENDER_PX: u64 = 65535;
 
 pub fn run(args: RenderArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
-    let spp = args.spp.as_deref().and_then(|v| {
-        let n = p.positive_integer("--spp", v)?;
-        if n > u32::MAX as u64 {
-            p.push("--spp", format!("must be at most {}, got {n}", u32::MAX));
-            return None;
-        }
-        Some(n as u32)
-    });
+    let spp = args
+        .spp
+        .as_deref()
+        .and_then(|v| p.positive_integer_at_most("--spp", v, u32::MAX.into()))
+        .and_then(|n| u32::try_from(n).ok());
     let seed = p.seed(args.seed.as_deref());
     let width = args
         .width

@@ -35,8 +35,8 @@ use std::process::ExitCode;
 )]
 struct Cli {
     /// Worker threads (default: all cores). Results do not depend on it.
-    #[arg(long, global = true, value_name = "N")]
-    threads: Option<usize>,
+    #[arg(long, global = true, value_name = "N", allow_hyphen_values = true)]
+    threads: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -145,32 +145,44 @@ fn quiet_broken_pipe() {
     }));
 }
 
+/// The largest `--threads`: rayon starts every thread of its pool at once, so a mistyped
+/// count would otherwise spawn that many threads before any work.
+const MAX_THREADS: u64 = 4096;
+
 fn main() -> ExitCode {
     quiet_broken_pipe();
     let cli = Cli::parse();
     interrupt::install();
-    if let Some(n) = cli.threads {
-        if n == 0 {
-            eprintln!("error: --threads: must be at least 1");
-            return ExitCode::from(2);
+    // A bad `--threads` is reported by the command with its own problems (nothing runs).
+    let mut global = args::Problems(Vec::new());
+    match cli
+        .threads
+        .as_deref()
+        .and_then(|t| global.positive_integer("--threads", t))
+    {
+        Some(n) if n > MAX_THREADS => global.push(
+            "--threads",
+            format!("must be at most {MAX_THREADS}, got {n}"),
+        ),
+        Some(n) => {
+            if let Err(e) = rayon::ThreadPoolBuilder::new()
+                .num_threads(n as usize)
+                .build_global()
+            {
+                global.push("--threads", e);
+            }
         }
-        if let Err(e) = rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-        {
-            eprintln!("error: --threads: {e}");
-            return ExitCode::from(2);
-        }
+        None => {}
     }
+    args::set_global_problems(global.0);
     let result = match cli.command {
         Command::Check(a) => cmd_check::run(a),
-        Command::Schema => {
+        Command::Schema => args::Problems::default().into_result().map(|()| {
             println!(
                 "{}",
                 serde_json::to_string_pretty(&katoptra_scene::json_schema()).unwrap_or_default()
             );
-            Ok(())
-        }
+        }),
         Command::Spot(a) => cmd_spot::run(a),
         Command::Footprint(a) => cmd_footprint::run(a),
         Command::Validate(a) => cmd_validate::run_cmd(a),

@@ -99,6 +99,117 @@ fn a_missing_scene_file_is_named() {
     }
 }
 
+/// A bad global `--threads` is one of the command's problems, not a separate early exit:
+/// every command reports it (as the only problem of an otherwise valid invocation, so the
+/// rest of it was checked too), exits with code 2 and writes nothing, and `bench` reports
+/// every bad flag at once before timing anything.
+#[test]
+fn a_bad_thread_count_is_reported_by_every_command_and_nothing_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let png = d("omni.png");
+    image::RgbImage::from_pixel(96, 62, image::Rgb([90, 90, 90]))
+        .save(&png)
+        .unwrap();
+    let csv = d("sweep.csv");
+    let sweep = |threads: &[&str], out: &str| {
+        let mut args = vec![
+            "sweep",
+            FIG3,
+            "--vary",
+            "camera.stop.f_number=8,11",
+            "--metric",
+            "spot_rms_px",
+            "--point-dir",
+            "20,8",
+            "--distance-mm",
+            "1000",
+            "--rays",
+            "1000",
+            "-o",
+            out,
+        ];
+        args.extend(threads);
+        katoptra(&args)
+    };
+    assert_eq!(sweep(&[], &csv).status.code(), Some(0));
+    let before = listing(dir.path());
+    let (out, o) = (d("out"), d("out.csv"));
+    let (pano, view) = (d("pano.png"), d("view.png"));
+    let invocations: Vec<Vec<&str>> = vec![
+        vec!["check", FIG3],
+        vec!["schema"],
+        vec!["spot", FIG3, "--direction", "10,5", "--distance-mm", "1000"],
+        vec!["footprint", FIG3, "--pixel", "600,200"],
+        vec!["render", FIG3, "-o", &out, "--width", "16"],
+        vec!["validate", "-o", &out, "--quick"],
+        vec!["unwarp", &png, "--scene", FIG3, "--panorama", "-o", &pano],
+        vec![
+            "unwarp",
+            &png,
+            "--scene",
+            FIG3,
+            "--perspective",
+            "0,8,60",
+            "-o",
+            &view,
+        ],
+        vec!["unwarp-study", "-o", &out, "--quick"],
+        vec!["merge", &csv, "-o", &o],
+        vec!["compare", "-o", &out, "--quick"],
+        vec!["bench", "--case", "spot", "--reps", "1"],
+    ];
+    for args in invocations {
+        for threads in ["0", "-2", "lots", "5000"] {
+            let mut with = args.clone();
+            with.extend(["--threads", threads]);
+            let out = katoptra(&with);
+            let e = stderr(&out);
+            input_error(&out, "--threads: ");
+            assert!(
+                e.contains("error: 1 problem found; nothing was written:"),
+                "{with:?}: {e}"
+            );
+        }
+        assert_eq!(listing(dir.path()), before, "{args:?} wrote a file");
+    }
+    let o2 = d("out2.csv");
+    let out = sweep(&["--threads", "0"], &o2);
+    input_error(&out, "--threads: expected a positive integer, got \"0\"");
+    assert_eq!(listing(dir.path()), before);
+    // `bench`: every bad flag together, none of them found after a case has run.
+    let out = katoptra(&[
+        "bench",
+        "--threads",
+        "0",
+        "--case",
+        "nope",
+        "--reps",
+        "0",
+        "--bundle-rays",
+        "-3",
+        "--render-px",
+        "0",
+        "--render-spp",
+        "x",
+        "--mesh-segments",
+        "2x2",
+    ]);
+    let e = stderr(&out);
+    input_error(&out, "error: 7 problems found; nothing was written:");
+    for flag in [
+        "--threads",
+        "--case",
+        "--reps",
+        "--bundle-rays",
+        "--render-px",
+        "--render-spp",
+        "--mesh-segments",
+    ] {
+        assert!(e.contains(&format!("  {flag}: ")), "{flag}: {e}");
+    }
+}
+
 #[test]
 fn unreadable_and_corrupt_images_and_meshes_are_named() {
     let dir = tempfile::tempdir().unwrap();
