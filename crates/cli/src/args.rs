@@ -149,6 +149,46 @@ impl Problems {
     }
 }
 
+/// The directory of the bundled scenes, for the commands whose default scenes they are
+/// (`validate`, `compare`, `unwarp-study`): `scenes` under the working directory when there
+/// is one (the repository's root, where README's commands run), else the `scenes` of the
+/// repository this binary was built from while it is still there (a note says so on
+/// stderr), else `scenes`, which the command then reports missing with [`scene_not_found`].
+pub fn bundled_scenes_dir() -> PathBuf {
+    let here = PathBuf::from("scenes");
+    if here.is_dir() {
+        return here;
+    }
+    // crates/cli -> the repository's root.
+    match Path::new(env!("CARGO_MANIFEST_DIR")).ancestors().nth(2) {
+        Some(root) if root.join("scenes").is_dir() => {
+            let built = root.join("scenes");
+            eprintln!(
+                "note: no scenes/ in the working directory; using the bundled scenes of this \
+                 build, {}",
+                built.display()
+            );
+            built
+        }
+        _ => here,
+    }
+}
+
+/// The problem of a scene file that is not there; for a default (bundled) scene it says
+/// where the bundled scenes are looked for.
+pub fn scene_not_found(scene: &Path, bundled: bool) -> String {
+    if bundled {
+        format!(
+            "{}: scene file not found (the bundled scenes are looked for in scenes/ under the \
+             working directory, then in the repository this binary was built from: run from \
+             the repository's root, or give the scene files)",
+            scene.display()
+        )
+    } else {
+        format!("{}: scene file not found", scene.display())
+    }
+}
+
 /// Loads the scene and reports its problems together with the flags' problems.
 pub fn load(scene: &Path, set: &[String], problems: Problems) -> Result<LoadedScene, Failure> {
     let loaded = katoptra_scene::load_scene(scene, set);

@@ -2,8 +2,7 @@
 //! defocus study, Hicks and Perline's resolution figure, tolerances (docs/compare.md).
 
 use crate::Failure;
-use crate::args::Problems;
-use crate::args::output_dir_problem;
+use crate::args::{Problems, bundled_scenes_dir, output_dir_problem, scene_not_found};
 use katoptra_analysis::compare::{
     CompareInputs, CompareSettings, Sections, baker_nayar_scene, default_cases, paraboloid_scene,
     run,
@@ -22,9 +21,10 @@ pub struct CompareArgs {
     #[arg(short = 'o', long = "output", value_name = "DIR")]
     pub output: PathBuf,
     /// Where the bundled scenes are (the default rigs, Baker and Nayar's hyperboloid, the
-    /// paraboloid of the Hicks and Perline figure).
-    #[arg(long, value_name = "DIR", default_value = "scenes")]
-    pub scenes_dir: PathBuf,
+    /// paraboloid of the Hicks and Perline figure); default: `scenes`, or, where the working
+    /// directory has none, the `scenes` of the repository this binary was built from.
+    #[arg(long, value_name = "DIR")]
+    pub scenes_dir: Option<PathBuf>,
     /// Only the mirror comparison (sections combine; none given: all four).
     #[arg(long)]
     pub mirrors: bool,
@@ -88,8 +88,17 @@ pub fn run_cmd(args: CompareArgs) -> Result<(), Failure> {
         tolerances: args.tolerances,
     };
     let sections = if chosen.any() { chosen } else { Sections::ALL };
+    // The bundled scenes are read by the default rigs and by the Baker-Nayar and
+    // Hicks-Perline sections.
+    let scenes_dir = match &args.scenes_dir {
+        Some(dir) => dir.clone(),
+        None if args.scenes.is_empty() || sections.baker_nayar || sections.hicks_perline => {
+            bundled_scenes_dir()
+        }
+        None => PathBuf::from("scenes"),
+    };
     let cases: Vec<Case> = if args.scenes.is_empty() {
-        default_cases(&args.scenes_dir)
+        default_cases(&scenes_dir)
     } else {
         args.scenes
             .iter()
@@ -103,8 +112,8 @@ pub fn run_cmd(args: CompareArgs) -> Result<(), Failure> {
             .collect()
     };
     let inputs = CompareInputs {
-        baker_nayar_scene: baker_nayar_scene(&args.scenes_dir),
-        paraboloid_scene: paraboloid_scene(&args.scenes_dir),
+        baker_nayar_scene: baker_nayar_scene(&scenes_dir),
+        paraboloid_scene: paraboloid_scene(&scenes_dir),
         cases,
     };
     // Every scene the chosen sections read loads, before anything runs.
@@ -120,8 +129,17 @@ pub fn run_cmd(args: CompareArgs) -> Result<(), Failure> {
     }
     for s in &needed {
         if let Err(errors) = katoptra_scene::load_scene(s, &[]) {
+            let shown = s.display().to_string();
+            let bundled = args.scenes_dir.is_none() && !args.scenes.contains(s);
             for e in errors.0 {
-                p.0.push(format!("{}: {e}", s.display()));
+                // A problem with the file itself already names it.
+                p.0.push(if e.path != shown {
+                    format!("{shown}: {e}")
+                } else if !s.exists() {
+                    scene_not_found(s, bundled)
+                } else {
+                    e.to_string()
+                });
             }
         }
     }
@@ -156,8 +174,8 @@ pub fn run_cmd(args: CompareArgs) -> Result<(), Failure> {
         command.push_str(&format!(" {}", s.display()));
     }
     command.push_str(&format!(" -o {}", args.output.display()));
-    if args.scenes_dir.as_path() != std::path::Path::new("scenes") {
-        command.push_str(&format!(" --scenes-dir {}", args.scenes_dir.display()));
+    if let Some(dir) = &args.scenes_dir {
+        command.push_str(&format!(" --scenes-dir {}", dir.display()));
     }
     for (on, flag) in [
         (args.mirrors, "--mirrors"),

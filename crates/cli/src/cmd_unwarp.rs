@@ -3,7 +3,7 @@
 //! (docs/unwarping.md).
 
 use crate::Failure;
-use crate::args::{Problems, output_dir_problem};
+use crate::args::{Problems, bundled_scenes_dir, output_dir_problem, scene_not_found};
 use katoptra_analysis::unwarp::{
     FitOptions, ImageGeometry, OmniImage, PaperFocal, PaperModel, RgbImage, UnwarpModel, View,
     fit_model, unwarp,
@@ -560,18 +560,24 @@ pub fn run_study(args: UnwarpStudyArgs) -> Result<(), Failure> {
             }
         },
     };
+    let wants_bundled = args.scenes.is_empty() || (args.figure12 && args.stripes.is_empty());
+    let bundled = if wants_bundled {
+        bundled_scenes_dir()
+    } else {
+        PathBuf::new()
+    };
     let scenes = if args.scenes.is_empty() {
         vec![
-            PathBuf::from("scenes/lin-bajcsy-2001-fig3-dots.json"),
-            PathBuf::from("scenes/lin-bajcsy-2001-fig2-dots.json"),
+            bundled.join("lin-bajcsy-2001-fig3-dots.json"),
+            bundled.join("lin-bajcsy-2001-fig2-dots.json"),
         ]
     } else {
         args.scenes.clone()
     };
     let stripes = if args.stripes.is_empty() {
         vec![
-            PathBuf::from("scenes/lin-bajcsy-2001-fig3-stripes.json"),
-            PathBuf::from("scenes/lin-bajcsy-2001-fig11-paraboloid.json"),
+            bundled.join("lin-bajcsy-2001-fig3-stripes.json"),
+            bundled.join("lin-bajcsy-2001-fig11-paraboloid.json"),
         ]
     } else {
         args.stripes.clone()
@@ -579,13 +585,13 @@ pub fn run_study(args: UnwarpStudyArgs) -> Result<(), Failure> {
     if !args.figure12 && !args.stripes.is_empty() {
         p.push("--stripes", "only with --figure12");
     }
-    for s in scenes.iter().chain(if args.figure12 {
-        stripes.iter()
-    } else {
-        [].iter()
-    }) {
-        if !s.is_file() {
-            p.push("SCENE", format!("{}: scene file not found", s.display()));
+    let checked = [
+        (&scenes, args.scenes.is_empty()),
+        (&stripes, args.stripes.is_empty()),
+    ];
+    for (list, is_bundled) in &checked[..if args.figure12 { 2 } else { 1 }] {
+        for s in list.iter().filter(|s| !s.is_file()) {
+            p.push("SCENE", scene_not_found(s, *is_bundled));
         }
     }
     if let Some(problem) = output_dir_problem(&args.output) {

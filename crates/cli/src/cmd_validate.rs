@@ -1,7 +1,7 @@
 //! `katoptra validate [SCENE...] -o DIR [--quick] [--seed S]`: the validation report.
 
 use crate::Failure;
-use crate::args::Problems;
+use crate::args::{Problems, bundled_scenes_dir, scene_not_found};
 use katoptra_analysis::studies::Settings;
 use katoptra_analysis::validate::{Rigs, run, scenes_dir_of};
 use katoptra_output::report::{ReportMeta, write_report};
@@ -26,11 +26,15 @@ pub struct ValidateArgs {
 pub fn run_cmd(args: ValidateArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
     let seed = p.seed(args.seed.as_deref()).unwrap_or(1);
+    let bundled = args.scenes.is_empty();
     let (fig2, fig3) = match args.scenes.as_slice() {
-        [] => (
-            PathBuf::from("scenes/lin-bajcsy-2001-fig2.json"),
-            PathBuf::from("scenes/lin-bajcsy-2001-fig3.json"),
-        ),
+        [] => {
+            let dir = bundled_scenes_dir();
+            (
+                dir.join("lin-bajcsy-2001-fig2.json"),
+                dir.join("lin-bajcsy-2001-fig3.json"),
+            )
+        }
         [a, b] => (a.clone(), b.clone()),
         other => {
             p.push(
@@ -45,7 +49,7 @@ pub fn run_cmd(args: ValidateArgs) -> Result<(), Failure> {
     };
     for s in [&fig2, &fig3] {
         if !s.as_os_str().is_empty() && !s.is_file() {
-            p.push("SCENE", format!("{}: scene file not found", s.display()));
+            p.push("SCENE", scene_not_found(s, bundled));
         }
     }
     if !p.0.is_empty() {

@@ -210,6 +210,81 @@ fn a_bad_thread_count_is_reported_by_every_command_and_nothing_runs() {
     }
 }
 
+/// The commands whose default scenes are the bundled ones (`validate`, `compare`,
+/// `unwarp-study`) find them from a working directory without `scenes/` (the repository this
+/// binary was built from), say so, and measure the same numbers as from the repository's
+/// root; a missing scene is named once, not twice.
+#[test]
+fn the_bundled_scenes_are_found_from_another_working_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let elsewhere = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_katoptra"))
+            .args(args)
+            .current_dir(dir.path())
+            .output()
+            .expect("run katoptra");
+        ok(&out);
+        assert!(
+            stderr(&out)
+                .contains("note: no scenes/ in the working directory; using the bundled scenes"),
+            "{args:?}: {}",
+            stderr(&out)
+        );
+    };
+    elsewhere(&["validate", "--quick", "-o", "v"]);
+    elsewhere(&["compare", "--quick", "--hicks-perline", "-o", "c"]);
+    elsewhere(&["unwarp-study", "--quick", "-o", "u"]);
+    assert!(dir.path().join("c/compare.json").is_file());
+    assert!(dir.path().join("u").read_dir().unwrap().count() > 0);
+    let here = dir.path().join("root-run");
+    ok(&katoptra(&[
+        "validate",
+        "--quick",
+        "-o",
+        here.to_str().unwrap(),
+    ]));
+    let numbers = |path: &Path| -> Vec<String> {
+        std::fs::read_to_string(path.join("report.json"))
+            .unwrap()
+            .lines()
+            // The run time, the command and the scene paths (absolute from elsewhere).
+            .filter(|l| {
+                !l.contains("elapsed_seconds")
+                    && !l.contains("\"command\"")
+                    && !l.contains("\"scene\"")
+            })
+            .map(str::to_string)
+            .collect()
+    };
+    let (a, b) = (numbers(&dir.path().join("v")), numbers(&here));
+    assert!(a.len() > 100);
+    assert_eq!(
+        a.len(),
+        b.len(),
+        "report.json differs from the repository root's"
+    );
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(
+            x, y,
+            "report.json line {i} differs from the repository root's"
+        );
+    }
+    let missing = katoptra(&[
+        "compare",
+        "--quick",
+        "--mirrors",
+        "scenes/no-such-scene.json",
+        "-o",
+        dir.path().join("m").to_str().unwrap(),
+    ]);
+    input_error(&missing, "scenes/no-such-scene.json: scene file not found");
+    assert!(
+        !stderr(&missing).contains("no-such-scene.json: scenes/no-such-scene.json"),
+        "{}",
+        stderr(&missing)
+    );
+}
+
 #[test]
 fn unreadable_and_corrupt_images_and_meshes_are_named() {
     let dir = tempfile::tempdir().unwrap();
