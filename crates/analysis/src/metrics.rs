@@ -23,7 +23,9 @@ use katoptra_estimate::{SpotClassStats, spot_stats};
 use katoptra_optics::math::wrap_angle;
 use katoptra_optics::{Rig, Vec2, Vec3};
 use katoptra_trace::backward::trace_pupil_sample;
-use katoptra_trace::{Fate, FootprintTrace, PathClass, trace_footprint, trace_spot};
+use katoptra_trace::{
+    Fate, FootprintTrace, PathClass, point_distance_problem, trace_footprint, trace_spot,
+};
 use serde::Serialize;
 
 /// A quantity of one class's spot ([`SpotClassStats`]).
@@ -669,6 +671,7 @@ pub fn evaluate(rig: &Rig, metrics: &[Metric], probe: &Probe, seed: u64) -> Eval
     if !spot_idx.is_empty() {
         match probe.point_system_mm {
             None => c.note(&spot_idx, "no world point given"),
+            Some(p) if let Some(problem) = point_distance_problem(&p) => c.note(&spot_idx, problem),
             Some(p) if rig.mirror.contains(&p) => c.note(
                 &spot_idx,
                 format!(

@@ -21,6 +21,7 @@ use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::{Vec2, Vec3};
 use katoptra_scene::MeshCache;
 use katoptra_scene::spec::RunSpec;
+use katoptra_trace::MAX_POINT_DISTANCE_MM;
 use rayon::prelude::*;
 use serde::Deserialize;
 use serde_json::value::RawValue;
@@ -751,6 +752,12 @@ pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
                 match p {
                     ProbePath::DistanceMm if x <= 0.0 => problems.push(format!(
                         "--vary {}: must be > 0, got {}",
+                        axis.path,
+                        v.text()
+                    )),
+                    ProbePath::DistanceMm if x > MAX_POINT_DISTANCE_MM => problems.push(format!(
+                        "--vary {}: must be at most {MAX_POINT_DISTANCE_MM:.0e} (the farthest \
+                             world point a spot is traced from), got {}",
                         axis.path,
                         v.text()
                     )),

@@ -56,6 +56,28 @@ impl Problems {
         ok
     }
 
+    /// Whether a world point's distance from the origin (mm) is one a spot is traced from:
+    /// positive and at most `katoptra_trace::MAX_POINT_DISTANCE_MM`; pushes the problem when
+    /// it is not.
+    pub fn distance_in_range(&mut self, flag: &str, distance_mm: f64) -> bool {
+        let max = katoptra_trace::MAX_POINT_DISTANCE_MM;
+        if distance_mm <= 0.0 {
+            self.push(flag, format!("must be > 0, got {distance_mm}"));
+            false
+        } else if distance_mm > max {
+            self.push(
+                flag,
+                format!(
+                    "must be at most {max:.0e} (the farthest world point a spot is traced \
+                     from, docs/physics.md#forward-sampling), got {distance_mm}"
+                ),
+            );
+            false
+        } else {
+            true
+        }
+    }
+
     /// `n` comma-separated finite numbers.
     pub fn numbers(&mut self, flag: &str, value: &str, n: usize, what: &str) -> Option<Vec<f64>> {
         let parts: Vec<&str> = value.split(',').map(str::trim).collect();

@@ -70,7 +70,10 @@ fn positive(p: &mut Problems, flag: &str, v: &Option<String>) -> Option<f64> {
 pub fn run_cmd(args: CompareArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
     let seed = p.seed(args.seed.as_deref()).unwrap_or(1);
-    let distance = positive(&mut p, "--distance-mm", &args.distance_mm);
+    let distance = args.distance_mm.as_deref().and_then(|v| {
+        p.number("--distance-mm", v)
+            .filter(|&d| p.distance_in_range("--distance-mm", d))
+    });
     let locus_target = positive(&mut p, "--locus-target-mm", &args.locus_target_mm);
     let blur_target = positive(&mut p, "--blur-target-px", &args.blur_target_px);
     let builds = args.builds.as_deref().and_then(|b| {

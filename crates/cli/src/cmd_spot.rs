@@ -6,7 +6,7 @@ use katoptra_estimate::{SpotClassStats, spot_stats};
 use katoptra_optics::Vec3;
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_output::plot::Figure;
-use katoptra_trace::{PathClass, trace_spot};
+use katoptra_trace::{PathClass, point_distance_problem, trace_spot};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 
@@ -66,14 +66,11 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
             let dir = p
                 .numbers("--direction", d, 2, "AZ_DEG,EL_DEG (two numbers)")
                 .filter(|dir| p.elevation_in_range("--direction", dir));
-            let dist = p.number("--distance-mm", r);
-            if let Some(dist) = dist
-                && dist <= 0.0
-            {
-                p.push("--distance-mm", format!("must be > 0, got {dist}"));
-            }
+            let dist = p
+                .number("--distance-mm", r)
+                .filter(|&d| p.distance_in_range("--distance-mm", d));
             match (dir, dist) {
-                (Some(dir), Some(dist)) if dist > 0.0 => {
+                (Some(dir), Some(dist)) => {
                     direction = Some((dir[0], dir[1], dist));
                     Some(direction_from_az_el(dir[0].to_radians(), dir[1].to_radians()) * dist)
                 }
@@ -103,6 +100,14 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
             None
         }
     };
+    if let Some(problem) = point.as_ref().and_then(point_distance_problem) {
+        let flag = if args.point_mm.is_some() {
+            "--point-mm"
+        } else {
+            "--distance-mm"
+        };
+        p.push(flag, problem);
+    }
     let rays = args
         .rays
         .as_deref()

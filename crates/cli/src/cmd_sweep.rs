@@ -213,10 +213,8 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
         "X,Y (two numbers)",
         &mut p,
     );
-    if let Some(d) = &distance
-        && d[0] <= 0.0
-    {
-        p.push("--distance-mm", format!("must be > 0, got {}", d[0]));
+    if let Some(d) = &distance {
+        p.distance_in_range("--distance-mm", d[0]);
     }
     if let Some(d) = &direction {
         p.elevation_in_range("--point-dir", d);

@@ -245,6 +245,97 @@ fn an_elevation_beyond_a_pole_is_refused() {
     assert_eq!(pole.status.code(), Some(0));
 }
 
+/// A world point farther than the 1e12 mm from which a spot is traced (docs/physics.md,
+/// "Forward sampling", "Range") is refused by `spot` and `compare` and by a sweep's
+/// distance flag and axis, and noted per point when a sweep's coordinates put it there; the
+/// limit itself is traced.
+#[test]
+fn a_world_point_beyond_the_traced_range_is_refused() {
+    let refused = |args: &[&str], flag: &str| {
+        let out = katoptra(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(e.contains(flag) && e.contains("1e12"), "{args:?}: {e}");
+    };
+    let spot = |flag: &str, value: &str| {
+        let mut args = vec!["spot", FIG3, flag, value];
+        if flag == "--distance-mm" {
+            args.extend(["--direction", "30,8"]);
+        }
+        katoptra(&args)
+    };
+    refused(
+        &["spot", FIG3, "--direction", "30,8", "--distance-mm", "1e16"],
+        "--distance-mm: must be at most 1e12",
+    );
+    refused(
+        &["spot", FIG3, "--point-mm", "0,1e13,0"],
+        "--point-mm: the world point is 1.000e13 mm",
+    );
+    refused(
+        &[
+            "compare",
+            "--quick",
+            "-o",
+            "/tmp/katoptra-never-written",
+            "--distance-mm",
+            "2e12",
+        ],
+        "--distance-mm: must be at most 1e12",
+    );
+    refused(
+        &[
+            "sweep",
+            FIG3,
+            "--point-dir",
+            "30,8",
+            "--vary",
+            "point.distance_mm=1e3,1e14",
+            "--metric",
+            "spot_rms_px",
+            "-o",
+            "/tmp/katoptra-never-written.csv",
+        ],
+        "--vary point.distance_mm: must be at most 1e12",
+    );
+    assert_eq!(spot("--distance-mm", "1e12").status.code(), Some(0));
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("far.csv");
+    let out = katoptra(&[
+        "sweep",
+        FIG3,
+        "--point-mm",
+        "0,1000,-100",
+        "--vary",
+        "point.y_mm=1000,1e13",
+        "--metric",
+        "spot_rms_px",
+        "--rays",
+        "2000",
+        "-o",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<&str> = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    assert!(!rows[0].contains("1e12"), "{}", rows[0]);
+    assert!(
+        rows[1].contains("beyond the 1e12 mm from which a spot is traced"),
+        "{}",
+        rows[1]
+    );
+}
+
 #[test]
 fn check_and_schema_print_json() {
     let v = json(&katoptra(&["check", FIG3, "--json"]));

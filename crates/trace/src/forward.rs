@@ -665,6 +665,28 @@ fn concat_in_order(chunks: &[(FateCounts, Vec<SpotHit>)]) -> Vec<SpotHit> {
         .collect()
 }
 
+/// The farthest world point a spot is traced from, 1e12 mm (1000 km; docs/physics.md,
+/// "Forward sampling", "Range"). The components of a unit direction are `f64`, so a ray from
+/// a point `D` away is placed at the rig to steps of about `D * 2^-53`: 1.1e-4 mm at this
+/// limit, 0.04 % of the prototype's 0.27 mm entrance-pupil radius, while at 1e16 mm the steps
+/// are 1.1 mm, wider than the pupil, and the search finds no ray that reaches the camera.
+pub const MAX_POINT_DISTANCE_MM: f64 = 1e12;
+
+/// Why a spot cannot be traced from `point` (system frame), if it cannot: farther than
+/// [`MAX_POINT_DISTANCE_MM`] from the origin (by more than round-off, so that a direction
+/// times the limit passes).
+pub fn point_distance_problem(point: &Vec3) -> Option<String> {
+    let d = point.norm();
+    (d > MAX_POINT_DISTANCE_MM * (1.0 + 1e-12)).then(|| {
+        format!(
+            "the world point is {d:.3e} mm from the origin, beyond the {MAX_POINT_DISTANCE_MM:.0e} \
+             mm from which a spot is traced: f64 directions place its rays at the rig to steps \
+             of {:.1e} mm (docs/physics.md#forward-sampling, \"Range\")",
+            d * f64::EPSILON / 2.0
+        )
+    })
+}
+
 /// Traces `rays` rays from `point` (system frame), importance-sampled over the directions
 /// that can reach the camera. Deterministic for a seed, whatever the thread count.
 pub fn trace_spot(rig: &Rig, point: &Vec3, rays: u64, seed: u64) -> SpotTrace {

@@ -20,7 +20,9 @@ pub mod rng;
 
 pub use backward::{FootprintSample, FootprintTrace, trace_footprint, trace_footprint_into};
 pub use fate::{BlockReason, Fate, FateCounts, PathClass};
-pub use forward::{ImportanceRegion, SpotHit, SpotTrace, trace_spot};
+pub use forward::{
+    ImportanceRegion, MAX_POINT_DISTANCE_MM, SpotHit, SpotTrace, point_distance_problem, trace_spot,
+};
 
 /// Rays per chunk of work: each chunk has its own random stream and the chunks are merged
 /// in index order, so the same seed gives the same result for any number of threads.

@@ -232,3 +232,49 @@ fn footprint_of_a_plane_mirror_is_the_mirrored_chief_direction() {
         "{mean:?} vs {expected:?}"
     );
 }
+
+/// The farthest world point a spot is traced from (`MAX_POINT_DISTANCE_MM`, 1e12 mm) still
+/// images as a far point should (docs/physics.md, "Forward sampling", "Range"): through the
+/// Figure 3 rig, its collected solid angle times `D^2` (the inverse-square law) and its
+/// direct centroid agree with those of the same direction 1e8 mm away (where the parallax of
+/// the 60 mm rig is below 1e-5 px) within 4.5 combined standard errors, with independent
+/// seeds. Beyond the limit `point_distance_problem` names it; at 1e16 mm this rig collects
+/// nothing, which is why the limit is there.
+#[test]
+fn the_farthest_traced_point_obeys_the_inverse_square_law() {
+    use katoptra_estimate::spot_stats;
+    use katoptra_optics::math::direction_from_az_el;
+    use katoptra_trace::{MAX_POINT_DISTANCE_MM, point_distance_problem};
+    let rig = common::prototype(6.0, 11.0, 0.0, common::focus(1000.0));
+    let dir = direction_from_az_el(30f64.to_radians(), 8f64.to_radians());
+    let principal = rig.camera.sensor.principal_point_px;
+    let direct = |d: f64, seed: u64| {
+        let p = dir * d;
+        assert!(point_distance_problem(&p).is_none(), "{d:e} mm refused");
+        let stats = spot_stats(&trace_spot(&rig, &p, 40_000, seed), principal);
+        let s = stats.direct.expect("a direct image");
+        (
+            s.solid_angle_sr * d * d,
+            s.solid_angle_se_sr * d * d,
+            s.centroid_px,
+            s.centroid_se_px,
+        )
+    };
+    let (near_sa, near_se, near_c, near_cse) = direct(1e8, 1);
+    let (far_sa, far_se, far_c, far_cse) = direct(MAX_POINT_DISTANCE_MM, 2);
+    let z = (far_sa - near_sa) / near_se.hypot(far_se);
+    assert!(
+        z.abs() < 4.5,
+        "solid angle x D^2: {near_sa:.6e} at 1e8 mm, {far_sa:.6e} at the limit (z = {z:.2})"
+    );
+    for k in 0..2 {
+        let z = (far_c[k] - near_c[k]) / near_cse[k].hypot(far_cse[k]);
+        assert!(
+            z.abs() < 4.5,
+            "centroid[{k}]: {} at 1e8 mm, {} at the limit (z = {z:.2})",
+            near_c[k],
+            far_c[k]
+        );
+    }
+    assert!(point_distance_problem(&(dir * MAX_POINT_DISTANCE_MM * 1.001)).is_some());
+}
