@@ -155,24 +155,15 @@ fn main() -> ExitCode {
     interrupt::install();
     // A bad `--threads` is reported by the command with its own problems (nothing runs).
     let mut global = args::Problems(Vec::new());
-    match cli
+    if let Some(n) = cli
         .threads
         .as_deref()
-        .and_then(|t| global.positive_integer("--threads", t))
+        .and_then(|t| global.positive_integer_at_most("--threads", t, MAX_THREADS))
+        && let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n as usize)
+            .build_global()
     {
-        Some(n) if n > MAX_THREADS => global.push(
-            "--threads",
-            format!("must be at most {MAX_THREADS}, got {n}"),
-        ),
-        Some(n) => {
-            if let Err(e) = rayon::ThreadPoolBuilder::new()
-                .num_threads(n as usize)
-                .build_global()
-            {
-                global.push("--threads", e);
-            }
-        }
-        None => {}
+        global.push("--threads", e);
     }
     args::set_global_problems(global.0);
     let result = match cli.command {

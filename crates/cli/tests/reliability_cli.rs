@@ -23,6 +23,27 @@ fn input_error(out: &Output, name: &str) {
     );
 }
 
+/// The arguments of a small sweep of the Figure 3 rig (two f-numbers, one spot metric,
+/// 1,000 rays a point) into `out`.
+fn small_sweep(out: &str) -> Vec<&str> {
+    vec![
+        "sweep",
+        FIG3,
+        "--vary",
+        "camera.stop.f_number=8,11",
+        "--metric",
+        "spot_rms_px",
+        "--point-dir",
+        "20,8",
+        "--distance-mm",
+        "1000",
+        "--rays",
+        "1000",
+        "-o",
+        out,
+    ]
+}
+
 /// The names in a directory (empty when it does not exist).
 fn listing(dir: &Path) -> Vec<String> {
     match std::fs::read_dir(dir) {
@@ -75,18 +96,8 @@ fn a_missing_scene_file_is_named() {
             "spot" => args.extend(["--direction", "10,5", "--distance-mm", "1000"]),
             "footprint" => args.extend(["--pixel", "600,200"]),
             "render" => args.extend(["-o", out_dir.to_str().unwrap()]),
-            "sweep" => args.extend([
-                "--vary",
-                "camera.stop.f_number=8,11",
-                "--metric",
-                "spot_rms_px",
-                "--point-dir",
-                "20,8",
-                "--distance-mm",
-                "1000",
-                "-o",
-                out_file.to_str().unwrap(),
-            ]),
+            // The small sweep's flags after its command and scene.
+            "sweep" => args.extend_from_slice(&small_sweep(out_file.to_str().unwrap())[2..]),
             _ => {}
         }
         let out = katoptra(&args);
@@ -113,22 +124,7 @@ fn a_bad_thread_count_is_reported_by_every_command_and_nothing_runs() {
         .unwrap();
     let csv = d("sweep.csv");
     let sweep = |threads: &[&str], out: &str| {
-        let mut args = vec![
-            "sweep",
-            FIG3,
-            "--vary",
-            "camera.stop.f_number=8,11",
-            "--metric",
-            "spot_rms_px",
-            "--point-dir",
-            "20,8",
-            "--distance-mm",
-            "1000",
-            "--rays",
-            "1000",
-            "-o",
-            out,
-        ];
+        let mut args = small_sweep(out);
         args.extend(threads);
         katoptra(&args)
     };
@@ -377,22 +373,7 @@ fn unwritable_outputs_are_named_and_nothing_is_left() {
     input_error(&out, "/proc/katoptra-test.png");
     let out = katoptra(&["render", FIG3, "-o", "/proc/katoptra-test", "--width", "16"]);
     input_error(&out, "/proc/katoptra-test");
-    let out = katoptra(&[
-        "sweep",
-        FIG3,
-        "--vary",
-        "camera.stop.f_number=8,11",
-        "--metric",
-        "spot_rms_px",
-        "--point-dir",
-        "20,8",
-        "--distance-mm",
-        "1000",
-        "--rays",
-        "2000",
-        "-o",
-        "/proc/katoptra-test.csv",
-    ]);
+    let out = katoptra(&small_sweep("/proc/katoptra-test.csv"));
     input_error(&out, "/proc/katoptra-test.csv");
 }
 
