@@ -45,7 +45,7 @@ pub fn run(args: FootprintArgs) -> Result<(), Failure> {
     let rays = args
         .rays
         .as_deref()
-        .and_then(|r| p.positive_integer("--rays", r));
+        .and_then(|r| p.positive_integer_at_most("--rays", r, katoptra_scene::spec::MAX_RAYS));
     let seed = p.seed(args.seed.as_deref());
     if let Some(path) = &args.plot {
         p.plot_path("--plot", path);

@@ -222,7 +222,7 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
     let rays = args
         .rays
         .as_deref()
-        .and_then(|r| p.positive_integer("--rays", r));
+        .and_then(|r| p.positive_integer_at_most("--rays", r, katoptra_scene::spec::MAX_RAYS));
     let seed = p.seed(args.seed.as_deref());
     let shard = match args.shard.as_deref().map(Shard::parse) {
         Some(Ok(s)) => Some(s),

@@ -336,6 +336,51 @@ fn a_world_point_beyond_the_traced_range_is_refused() {
     );
 }
 
+/// More rays than a spot or footprint can keep in memory (`run.rays` at most 1e8: about 60
+/// and 100 bytes a ray) is a flag problem, not an aborted allocation: `footprint --rays 1e9`
+/// used to abort with "memory allocation failed".
+#[test]
+fn ray_counts_beyond_the_memory_limit_are_refused() {
+    let too_many = "100000001";
+    for args in [
+        vec![
+            "spot",
+            FIG3,
+            "--direction",
+            "30,8",
+            "--distance-mm",
+            "1000",
+            "--rays",
+            too_many,
+        ],
+        vec!["footprint", FIG3, "--pixel", "600,200", "--rays", too_many],
+        vec![
+            "sweep",
+            FIG3,
+            "--point-dir",
+            "30,8",
+            "--distance-mm",
+            "1000",
+            "--vary",
+            "camera.stop.f_number=8,11",
+            "--metric",
+            "spot_rms_px",
+            "--rays",
+            too_many,
+            "-o",
+            "/tmp/katoptra-never-written.csv",
+        ],
+    ] {
+        let out = katoptra(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            e.contains("--rays: must be at most 100000000, got 100000001"),
+            "{args:?}: {e}"
+        );
+    }
+}
+
 #[test]
 fn check_and_schema_print_json() {
     let v = json(&katoptra(&["check", FIG3, "--json"]));

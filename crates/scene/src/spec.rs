@@ -670,6 +670,12 @@ fn default_rays() -> u64 {
     1_000_000
 }
 
+/// The most rays a spot or footprint traces from one point or pixel: every ray's result is
+/// kept, about 60 bytes a ray for a spot and 100 for a footprint (maximum resident set of
+/// `katoptra spot` and `footprint`: 122 and 160 MB at 1 million rays, 368 and 567 MB at 5
+/// million), so 6 and 10 GB at this limit; more would exhaust the memory and abort.
+pub const MAX_RAYS: u64 = 100_000_000;
+
 fn default_seed() -> u64 {
     1
 }
@@ -686,9 +692,10 @@ fn default_bit_depth() -> u8 {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RunSpec {
-    /// Rays per traced world point (spot diagrams, flux estimates).
+    /// Rays per traced world point (spot diagrams, flux estimates), at most 1e8 (each ray's
+    /// result is kept).
     #[serde(default = "default_rays")]
-    #[schemars(range(min = 1))]
+    #[schemars(range(min = 1, max = MAX_RAYS))]
     pub rays: u64,
     /// Random seed; the same seed gives the same result.
     #[serde(default = "default_seed")]
