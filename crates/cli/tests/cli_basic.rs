@@ -201,14 +201,9 @@ fn an_elevation_beyond_a_pole_is_refused() {
             ]);
             args.extend(["-o", "/tmp/katoptra-never-written.csv"]);
         }
-        let out = katoptra(&args);
-        assert_eq!(out.status.code(), Some(2), "{command}");
-        let e = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            e.contains(&format!(
-                "{flag}: the elevation must be in [-90, 90], got 95"
-            )),
-            "{command}: {e}"
+        refused(
+            &katoptra(&args),
+            &format!("{flag}: the elevation must be in [-90, 90], got 95"),
         );
     }
     let out = katoptra(&[
@@ -225,11 +220,9 @@ fn an_elevation_beyond_a_pole_is_refused() {
         "-o",
         "/tmp/katoptra-never-written.csv",
     ]);
-    assert_eq!(out.status.code(), Some(2));
-    let e = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        e.contains("--vary point.elevation_deg: must be in [-90, 90], got -90.5"),
-        "{e}"
+    refused(
+        &out,
+        "--vary point.elevation_deg: must be in [-90, 90], got -90.5",
     );
     let pole = katoptra(&[
         "spot",
@@ -251,28 +244,19 @@ fn an_elevation_beyond_a_pole_is_refused() {
 /// limit itself is traced.
 #[test]
 fn a_world_point_beyond_the_traced_range_is_refused() {
-    let refused = |args: &[&str], flag: &str| {
-        let out = katoptra(args);
-        assert_eq!(out.status.code(), Some(2), "{args:?}");
-        let e = String::from_utf8_lossy(&out.stderr);
-        assert!(e.contains(flag) && e.contains("1e12"), "{args:?}: {e}");
+    let refused_far = |args: &[&str], flag: &str| {
+        let e = refused(&katoptra(args), flag);
+        assert!(e.contains("1e12"), "{args:?}: {e}");
     };
-    let spot = |flag: &str, value: &str| {
-        let mut args = vec!["spot", FIG3, flag, value];
-        if flag == "--distance-mm" {
-            args.extend(["--direction", "30,8"]);
-        }
-        katoptra(&args)
-    };
-    refused(
+    refused_far(
         &["spot", FIG3, "--direction", "30,8", "--distance-mm", "1e16"],
         "--distance-mm: must be at most 1e12",
     );
-    refused(
+    refused_far(
         &["spot", FIG3, "--point-mm", "0,1e13,0"],
         "--point-mm: the world point is 1.000e13 mm",
     );
-    refused(
+    refused_far(
         &[
             "compare",
             "--quick",
@@ -283,7 +267,7 @@ fn a_world_point_beyond_the_traced_range_is_refused() {
         ],
         "--distance-mm: must be at most 1e12",
     );
-    refused(
+    refused_far(
         &[
             "sweep",
             FIG3,
@@ -298,7 +282,8 @@ fn a_world_point_beyond_the_traced_range_is_refused() {
         ],
         "--vary point.distance_mm: must be at most 1e12",
     );
-    assert_eq!(spot("--distance-mm", "1e12").status.code(), Some(0));
+    let at_limit = ["spot", FIG3, "--direction", "30,8", "--distance-mm", "1e12"];
+    assert_eq!(katoptra(&at_limit).status.code(), Some(0));
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("far.csv");
     let out = katoptra(&[
@@ -371,12 +356,9 @@ fn ray_counts_beyond_the_memory_limit_are_refused() {
             "/tmp/katoptra-never-written.csv",
         ],
     ] {
-        let out = katoptra(&args);
-        assert_eq!(out.status.code(), Some(2), "{args:?}");
-        let e = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            e.contains("--rays: must be at most 100000000, got 100000001"),
-            "{args:?}: {e}"
+        refused(
+            &katoptra(&args),
+            "--rays: must be at most 100000000, got 100000001",
         );
     }
 }

@@ -13,9 +13,7 @@ use std::time::{Duration, Instant};
 
 /// Exit code 2, stderr naming `name`, nothing on stdout.
 fn input_error(out: &Output, name: &str) {
-    let e = stderr(out);
-    assert_eq!(out.status.code(), Some(2), "stderr: {e}");
-    assert!(e.contains(name), "stderr does not name {name}: {e}");
+    refused(out, name);
     assert!(
         out.stdout.is_empty(),
         "stdout: {}",

@@ -35,6 +35,14 @@ pub fn ok(out: &Output) {
     );
 }
 
+/// Asserts exit code 2 (bad input) and that stderr contains `needle`; returns stderr.
+pub fn refused(out: &Output, needle: &str) -> String {
+    let e = stderr(out);
+    assert_eq!(out.status.code(), Some(2), "stderr: {e}");
+    assert!(e.contains(needle), "stderr does not name {needle}: {e}");
+    e
+}
+
 /// Asserts success and parses stdout as JSON.
 pub fn json(out: &Output) -> serde_json::Value {
     ok(out);
