@@ -26,6 +26,7 @@ use katoptra_trace::backward::trace_pupil_sample;
 use katoptra_trace::{
     Fate, FootprintTrace, PathClass, point_distance_problem, trace_footprint, trace_spot,
 };
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// A quantity of one class's spot ([`SpotClassStats`]).
@@ -530,36 +531,62 @@ pub fn vogel_disk(k: u32, n: u32) -> Vec2 {
     Vec2::new(r * a.cos(), r * a.sin())
 }
 
+/// Grid pixels per chunk of [`viewpoint_lines`]: the chunks are traced in parallel and kept
+/// in grid order, so the lines (and their fit) do not depend on the thread count.
+const VIEWPOINT_CHUNK_PIXELS: usize = 256;
+
+/// The largest number of rays a viewpoint metric traces (grid pixels times pupil samples).
+/// Every direct ray's line is kept for the fit, 56 bytes each, so this is about 5.6 GB; the
+/// same cap as a spot's rays ([`katoptra_scene::spec::MAX_RAYS`]).
+pub const MAX_VIEWPOINT_RAYS: u64 = katoptra_scene::spec::MAX_RAYS;
+
+/// The rays a viewpoint metric of `bundle` traces: one per grid pixel, or `pupil_samples`.
+pub fn viewpoint_rays(grid: [u32; 2], pupil_samples: u32, bundle: Bundle) -> u64 {
+    let pixels = u64::from(grid[0].max(1)) * u64::from(grid[1].max(1));
+    match bundle {
+        Bundle::Chief => pixels,
+        Bundle::Pupil => pixels * u64::from(pupil_samples.max(1)),
+    }
+}
+
 /// The world-side rays of the viewpoint grid that leave the rig as direct paths: one chief
-/// ray per pixel, or `pupil_samples` rays per pixel weighted by their throughput.
-pub fn viewpoint_lines(rig: &Rig, probe: &Probe, bundle: Bundle) -> Vec<WeightedLine> {
+/// ray per pixel, or `pupil_samples` rays per pixel weighted by their throughput. They come
+/// in chunks of [`VIEWPOINT_CHUNK_PIXELS`] grid pixels, in grid order (`.iter().flatten()`
+/// gives every line in turn); each chunk is allocated at its largest size once, so the lines
+/// need 56 bytes a traced ray at most.
+pub fn viewpoint_lines(rig: &Rig, probe: &Probe, bundle: Bundle) -> Vec<Vec<WeightedLine>> {
     let sensor = &rig.camera.sensor;
     let pixels = viewpoint_grid_pixels(sensor.width_px, sensor.height_px, probe.viewpoint_grid);
-    let mut lines = Vec::new();
-    for pixel in pixels {
-        let image_offset_mm = sensor.image_offset_mm(pixel);
-        let samples: Vec<Vec2> = match bundle {
-            Bundle::Chief => vec![Vec2::zeros()],
-            Bundle::Pupil => (0..probe.pupil_samples)
-                .map(|k| vogel_disk(k, probe.pupil_samples))
-                .collect(),
-        };
-        for q in samples {
-            let s = trace_pupil_sample(rig, pixel, q, image_offset_mm);
-            if s.fate == Fate::Direct && s.throughput > 0.0 {
-                let weight = match bundle {
-                    Bundle::Chief => 1.0,
-                    Bundle::Pupil => s.throughput,
-                };
-                lines.push(WeightedLine::new(
-                    s.world_ray.origin,
-                    s.world_ray.dir,
-                    weight,
-                ));
+    let samples: Vec<Vec2> = match bundle {
+        Bundle::Chief => vec![Vec2::zeros()],
+        Bundle::Pupil => (0..probe.pupil_samples)
+            .map(|k| vogel_disk(k, probe.pupil_samples))
+            .collect(),
+    };
+    pixels
+        .par_chunks(VIEWPOINT_CHUNK_PIXELS)
+        .map(|chunk| {
+            let mut lines = Vec::with_capacity(chunk.len() * samples.len());
+            for &pixel in chunk {
+                let image_offset_mm = sensor.image_offset_mm(pixel);
+                for &q in &samples {
+                    let s = trace_pupil_sample(rig, pixel, q, image_offset_mm);
+                    if s.fate == Fate::Direct && s.throughput > 0.0 {
+                        let weight = match bundle {
+                            Bundle::Chief => 1.0,
+                            Bundle::Pupil => s.throughput,
+                        };
+                        lines.push(WeightedLine::new(
+                            s.world_ray.origin,
+                            s.world_ray.dir,
+                            weight,
+                        ));
+                    }
+                }
             }
-        }
-    }
-    lines
+            lines
+        })
+        .collect()
 }
 
 /// Collects values and notes, turning non-finite numbers into missing values.
@@ -791,8 +818,8 @@ pub fn evaluate(rig: &Rig, metrics: &[Metric], probe: &Probe, seed: u64) -> Eval
         if idx.is_empty() {
             continue;
         }
-        let lines = viewpoint_lines(rig, probe, bundle);
-        let fit = fit_lines(&lines);
+        let chunks = viewpoint_lines(rig, probe, bundle);
+        let fit = fit_lines(chunks.iter().flatten());
         let what = match bundle {
             Bundle::Chief => format!("chief rays of the {} grid", grid_label(probe)),
             Bundle::Pupil => format!(
@@ -807,7 +834,9 @@ pub fn evaluate(rig: &Rig, metrics: &[Metric], probe: &Probe, seed: u64) -> Eval
                 continue;
             };
             let v = match (&fit, q) {
-                (_, ViewpointQuantity::Rays) => Some(lines.len() as f64),
+                (_, ViewpointQuantity::Rays) => {
+                    Some(chunks.iter().map(Vec::len).sum::<usize>() as f64)
+                }
                 (ViewpointFit::Point { fit, .. }, q) => match q {
                     ViewpointQuantity::Rms => Some(fit.rms_mm),
                     ViewpointQuantity::Max => Some(fit.max_mm),

@@ -15,7 +15,8 @@
 //!   [`merge`] can rebuild the unsharded file byte for byte from the shards' rows.
 
 use crate::metrics::{
-    DEFAULT_PUPIL_SAMPLES, DEFAULT_VIEWPOINT_GRID, Family, Metric, Probe, evaluate, parse_metric,
+    Bundle, DEFAULT_PUPIL_SAMPLES, DEFAULT_VIEWPOINT_GRID, Family, MAX_VIEWPOINT_RAYS, Metric,
+    MetricKind, Probe, evaluate, parse_metric, viewpoint_rays,
 };
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::{Vec2, Vec3};
@@ -919,6 +920,27 @@ pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
                 .into(),
         );
     }
+    let viewpoint_grid = input.viewpoint_grid.unwrap_or(DEFAULT_VIEWPOINT_GRID);
+    let pupil_samples = input.pupil_samples.unwrap_or(DEFAULT_PUPIL_SAMPLES);
+    for bundle in [Bundle::Chief, Bundle::Pupil] {
+        let rays = viewpoint_rays(viewpoint_grid, pupil_samples, bundle);
+        let used = metrics
+            .iter()
+            .any(|m| matches!(m.kind, MetricKind::Viewpoint(b, _) if b == bundle));
+        if used && rays > MAX_VIEWPOINT_RAYS {
+            let [nx, ny] = viewpoint_grid;
+            let (flags, per_pixel) = match bundle {
+                Bundle::Chief => ("--viewpoint-grid", String::new()),
+                Bundle::Pupil => (
+                    "--viewpoint-grid/--pupil-samples",
+                    format!(" times {pupil_samples} pupil samples"),
+                ),
+            };
+            problems.push(format!(
+                "{flags}: {nx}x{ny} pixels{per_pixel} is {rays} rays a grid point, more than the {MAX_VIEWPOINT_RAYS} whose lines can be kept for the fit (56 bytes each); use a coarser grid or fewer samples"
+            ));
+        }
+    }
     if !problems.is_empty() {
         return Err(problems);
     }
@@ -946,8 +968,8 @@ pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
         metrics,
         point,
         pixel,
-        viewpoint_grid: input.viewpoint_grid.unwrap_or(DEFAULT_VIEWPOINT_GRID),
-        pupil_samples: input.pupil_samples.unwrap_or(DEFAULT_PUPIL_SAMPLES),
+        viewpoint_grid,
+        pupil_samples,
         rays: input.rays,
         seed: input.seed,
         base_run,

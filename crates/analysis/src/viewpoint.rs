@@ -100,9 +100,18 @@ impl ViewpointFit {
 
 /// The least-squares point of `lines` (see the module docs). Lines with a non-finite or
 /// non-positive weight, a zero or non-finite direction or a non-finite origin are skipped.
-pub fn fit_lines(lines: &[WeightedLine]) -> ViewpointFit {
-    let usable: Vec<(Vec3, Vec3, f64)> = lines
-        .iter()
+///
+/// `lines` is walked several times (the mean origin, the normal equations, the residuals) and
+/// never copied, so a fit of `n` lines needs no memory beyond the lines themselves; any
+/// iterator that can be cloned serves, e.g. the lines of several chunks in turn
+/// (`chunks.iter().flatten()`).
+pub fn fit_lines<'a, I>(lines: I) -> ViewpointFit
+where
+    I: IntoIterator<Item = &'a WeightedLine>,
+    I::IntoIter: Clone,
+{
+    let lines = lines.into_iter();
+    let usable = lines
         .filter(|l| {
             l.weight.is_finite()
                 && l.weight > 0.0
@@ -110,22 +119,21 @@ pub fn fit_lines(lines: &[WeightedLine]) -> ViewpointFit {
                 && l.dir.iter().all(|x| x.is_finite())
                 && l.dir.norm() > 0.0
         })
-        .map(|l| (l.origin, l.dir.normalize(), l.weight))
-        .collect();
-    let n = usable.len();
+        .map(|l| (l.origin, l.dir.normalize(), l.weight));
+    let n = usable.clone().count();
     if n < 2 {
         return ViewpointFit::TooFew { lines: n };
     }
-    let w_sum: f64 = usable.iter().map(|l| l.2).sum();
+    let w_sum: f64 = usable.clone().map(|l| l.2).sum();
     // Work relative to the weighted mean origin: the normal equations are then well scaled
     // whatever the lines' distance from the frame's origin.
-    let centre = usable.iter().map(|(o, _, w)| o * *w).sum::<Vec3>() / w_sum;
+    let centre = usable.clone().map(|(o, _, w)| o * w).sum::<Vec3>() / w_sum;
     let mut a = Matrix3::zeros();
     let mut b = Vec3::zeros();
-    for (o, d, w) in &usable {
+    for (o, d, w) in usable.clone() {
         let p = Matrix3::identity() - d * d.transpose();
-        a += p * *w;
-        b += p * (o - centre) * *w;
+        a += p * w;
+        b += p * (o - centre) * w;
     }
     let a_norm = a / w_sum;
     let eigen = SymmetricEigen::new(a_norm);
@@ -135,12 +143,12 @@ pub fn fit_lines(lines: &[WeightedLine]) -> ViewpointFit {
         // eigenvalue, i.e. of A with the smallest, oriented along the majority.
         let k = eigen.eigenvalues.imin();
         let mut mean = eigen.eigenvectors.column(k).into_owned();
-        let along: f64 = usable.iter().map(|(_, d, w)| w * d.dot(&mean)).sum();
+        let along: f64 = usable.clone().map(|(_, d, w)| w * d.dot(&mean)).sum();
         if along < 0.0 {
             mean = -mean;
         }
         let spread2 = usable
-            .iter()
+            .clone()
             .map(|(_, d, w)| w * d.cross(&mean).norm().atan2(d.dot(&mean)).powi(2))
             .sum::<f64>()
             / w_sum;
@@ -155,7 +163,7 @@ pub fn fit_lines(lines: &[WeightedLine]) -> ViewpointFit {
     let point = q + centre;
     let mut sum2 = 0.0;
     let mut max: f64 = 0.0;
-    for (o, d, w) in &usable {
+    for (o, d, w) in usable {
         let v = point - o;
         let r = v - d * d.dot(&v);
         let r2 = r.norm_squared();

@@ -124,3 +124,104 @@ fn mesh_sweeps_share_the_mirror_and_match_points_swept_alone() {
         assert_eq!(row.notes, own.notes, "point {i}");
     }
 }
+
+/// A viewpoint metric keeps every direct ray's line for its fit, so the rays a grid point
+/// traces (grid pixels times pupil samples) are capped like a spot's: exactly
+/// `MAX_VIEWPOINT_RAYS` is accepted, one grid column more is an input error naming both
+/// flags, and the chief rays of the same grid (one a pixel) are within the cap.
+#[test]
+fn viewpoint_ray_counts_beyond_the_memory_limit_are_refused() {
+    use katoptra_analysis::metrics::MAX_VIEWPOINT_RAYS;
+    // 3125 x 1000 pixels x 32 samples = 1e8 rays.
+    assert_eq!(MAX_VIEWPOINT_RAYS, 3125 * 1000 * 32);
+    let at = |nx: u32, metrics: &[&str]| SweepInput {
+        viewpoint_grid: Some([nx, 1000]),
+        pupil_samples: Some(32),
+        metrics: metrics.iter().map(|m| m.to_string()).collect(),
+        ..input()
+    };
+    assert!(prepare(&at(3125, &["viewpoint_bundle_rms_mm"])).is_ok());
+    let Err(e) = prepare(&at(
+        3126,
+        &["viewpoint_bundle_rms_mm", "viewpoint_chief_rms_mm"],
+    )) else {
+        panic!("one column more is refused");
+    };
+    assert_eq!(e.len(), 1, "{e:?}");
+    assert!(
+        e[0].starts_with(
+            "--viewpoint-grid/--pupil-samples: 3126x1000 pixels times 32 pupil samples is 100032000 rays a grid point, more than the 100000000"
+        ),
+        "{e:?}"
+    );
+    assert!(prepare(&at(3126, &["viewpoint_chief_rms_mm"])).is_ok());
+}
+
+/// The viewpoint lines are traced in parallel chunks of grid pixels; flattened, they are the
+/// lines of the plain loop over the grid in row order and the pupil samples in turn, bit for
+/// bit, on one thread and on two, and so is their fit. The grid spans several chunks.
+#[test]
+fn viewpoint_lines_are_the_grid_in_order_for_any_thread_count() {
+    use katoptra_analysis::metrics::{
+        Bundle, Probe, viewpoint_grid_pixels, viewpoint_lines, vogel_disk,
+    };
+    use katoptra_analysis::viewpoint::fit_lines;
+    use katoptra_trace::Fate;
+    use katoptra_trace::backward::trace_pupil_sample;
+    let scene = katoptra_scene::load_scene(&input().scene, &[]).expect("bundled scene loads");
+    let rig = &scene.rig;
+    let probe = Probe {
+        point_system_mm: None,
+        pixel: None,
+        viewpoint_grid: [40, 17],
+        pupil_samples: 6,
+        rays: 1,
+    };
+    let sensor = &rig.camera.sensor;
+    let pixels = viewpoint_grid_pixels(sensor.width_px, sensor.height_px, probe.viewpoint_grid);
+    assert!(pixels.len() > 2 * 256, "the grid should span three chunks");
+    let key = |o: katoptra_optics::Vec3, d: katoptra_optics::Vec3, w: f64| {
+        [o.x, o.y, o.z, d.x, d.y, d.z, w].map(f64::to_bits)
+    };
+    for bundle in [Bundle::Chief, Bundle::Pupil] {
+        let samples: Vec<_> = match bundle {
+            Bundle::Chief => vec![katoptra_optics::Vec2::zeros()],
+            Bundle::Pupil => (0..6).map(|k| vogel_disk(k, 6)).collect(),
+        };
+        let mut expected = Vec::new();
+        for &p in &pixels {
+            for &q in &samples {
+                let s = trace_pupil_sample(rig, p, q, sensor.image_offset_mm(p));
+                if s.fate == Fate::Direct && s.throughput > 0.0 {
+                    let w = if bundle == Bundle::Chief {
+                        1.0
+                    } else {
+                        s.throughput
+                    };
+                    expected.push(key(s.world_ray.origin, s.world_ray.dir, w));
+                }
+            }
+        }
+        assert!(
+            expected.len() > pixels.len() / 2,
+            "{bundle:?}: too few direct rays"
+        );
+        let mut fits = Vec::new();
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let chunks = pool.install(|| viewpoint_lines(rig, &probe, bundle));
+            assert!(chunks.len() >= 3, "{bundle:?}: {} chunks", chunks.len());
+            let got: Vec<_> = chunks
+                .iter()
+                .flatten()
+                .map(|l| key(l.origin, l.dir, l.weight))
+                .collect();
+            assert_eq!(got, expected, "{bundle:?}, {threads} threads");
+            fits.push(format!("{:?}", fit_lines(chunks.iter().flatten())));
+        }
+        assert_eq!(fits[0], fits[1], "{bundle:?}");
+    }
+}

@@ -67,7 +67,8 @@ pub struct SweepArgs {
     /// (default 9x7).
     #[arg(long = "viewpoint-grid", value_name = "NXxNY")]
     pub viewpoint_grid: Option<String>,
-    /// Viewpoint bundle metrics: pupil samples per grid pixel (default 32).
+    /// Viewpoint bundle metrics: pupil samples per grid pixel (default 32); grid pixels times
+    /// samples at most 1e8.
     #[arg(long = "pupil-samples", value_name = "K")]
     pub pupil_samples: Option<String>,
 }
