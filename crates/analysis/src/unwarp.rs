@@ -1078,24 +1078,29 @@ impl View {
 /// is mapped to an omni-image position and sampled bilinearly; black where the model is
 /// undefined or the position falls outside the omni image.
 pub fn unwarp(omni: &OmniImage, model: &UnwarpModel, view: &View) -> RgbImage {
+    unwarp_counted(omni, model, view).0
+}
+
+/// [`unwarp`], and how many of the view's pixels were sampled from the omni image (the rest
+/// are black: the model is undefined there or the position falls outside the image).
+pub fn unwarp_counted(omni: &OmniImage, model: &UnwarpModel, view: &View) -> (RgbImage, u64) {
     let (w, h) = (view.width(), view.height());
-    let pixels: Vec<[f32; 3]> = (0..h)
+    let samples: Vec<Option<[f32; 3]>> = (0..h)
         .into_par_iter()
         .flat_map_iter(|y| {
             (0..w).map(move |x| {
                 let d = view.direction(Vec2::new(x as f64, y as f64));
-                model
-                    .pixel_of_direction(&d)
-                    .and_then(|p| omni.sample(p))
-                    .unwrap_or([0.0; 3])
+                model.pixel_of_direction(&d).and_then(|p| omni.sample(p))
             })
         })
         .collect();
-    RgbImage {
+    let covered = samples.iter().filter(|s| s.is_some()).count() as u64;
+    let image = RgbImage {
         width: w,
         height: h,
-        pixels,
-    }
+        pixels: samples.into_iter().map(|s| s.unwrap_or([0.0; 3])).collect(),
+    };
+    (image, covered)
 }
 
 /// SplitMix64 (Steele, Lea and Flood, "Fast splittable pseudorandom number generators",

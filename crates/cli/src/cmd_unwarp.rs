@@ -6,7 +6,7 @@ use crate::Failure;
 use crate::args::{Problems, bundled_scenes_dir, output_dir_problem, scene_not_found};
 use katoptra_analysis::unwarp::{
     FitOptions, ImageGeometry, OmniImage, PaperFocal, PaperModel, RgbImage, UnwarpModel, View,
-    fit_model, unwarp,
+    fit_model, unwarp_counted,
 };
 use katoptra_output::image_out::encode_png;
 use katoptra_output::write_atomic;
@@ -461,7 +461,8 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
                 .collect(),
         ));
     }
-    let image = unwarp(&input.omni, &model, &view);
+    let (image, covered_px) = unwarp_counted(&input.omni, &model, &view);
+    let view_px = u64::from(view.width()) * u64::from(view.height());
     // A PNG input is already display-referred; an EXR is linear radiance, shown with the
     // scene's exposure as `render` does.
     let exposure = if input.exr {
@@ -472,8 +473,22 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
     let bytes = encode_png(&image.pixels, image.width, image.height, exposure, 8)
         .map_err(|e| Failure::Output(format!("{}: {e}", output.display())))?;
     write_atomic(&output, &bytes)?;
+    if covered_px == 0 {
+        let [lo, hi] = model.elevation_range_deg();
+        eprintln!(
+            "warning: no pixel of the view sees the omni image, so {} is black: the model covers elevations {lo:.2}..{hi:.2} deg{}",
+            output.display(),
+            if input.omni.image.width < input.grid_px[0]
+                || input.omni.image.height < input.grid_px[1]
+            {
+                ", and the image only its window of the sensor"
+            } else {
+                ""
+            }
+        );
+    }
     println!(
-        "unwarped {} ({} x {} px at ({}, {}) on a {} x {} grid) with {}: {} x {} px {}; wrote {}",
+        "unwarped {} ({} x {} px at ({}, {}) on a {} x {} grid) with {}: {} x {} px {} ({covered_px} of {view_px} px, {:.1} %, from the omni image); wrote {}",
         args.image.display(),
         input.omni.image.width,
         input.omni.image.height,
@@ -502,6 +517,7 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
                 "perspective at azimuth {azimuth_deg} deg, elevation {elevation_deg} deg, horizontal field {horizontal_fov_deg} deg"
             ),
         },
+        100.0 * covered_px as f64 / view_px.max(1) as f64,
         output.display()
     );
     Ok(())

@@ -183,3 +183,77 @@ fn every_problem_at_once_and_nothing_written() {
     after.sort();
     assert_eq!(before, after, "no file was written");
 }
+
+/// The summary line says how many of the view's pixels come from the omni image. Eq. 2's
+/// elevation range is by definition the full circles on the grid, so a panorama over it is
+/// covered entirely; over twice its span (from its bottom up) the rows above the range are
+/// black, about half; beyond it nothing is covered, the PNG is black and a warning says why.
+#[test]
+fn the_share_of_the_view_from_the_omni_image_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    render_small(dir.path());
+    let png = dir.path().join("total.png");
+    let pano = dir.path().join("pano.png");
+    let run = |range: Option<String>| {
+        let mut args = vec![
+            "unwarp".to_string(),
+            png.to_str().unwrap().into(),
+            "--scene".into(),
+            DOTS.into(),
+            "--panorama".into(),
+            "--width".into(),
+            "360".into(),
+            "-o".into(),
+            pano.to_str().unwrap().into(),
+            "--set".into(),
+            "camera.focus_distance_mm=1504.9".into(),
+        ];
+        if let Some(r) = range {
+            args.extend(["--elevation-range".into(), r]);
+        }
+        let out = katoptra(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert!(out.status.success(), "{}", stderr(&out));
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        // "... elevation LO..HI deg (C of T px, P %, from the omni image); wrote ..."
+        let field = |before: &str, after: &str| -> String {
+            let start = text
+                .find(before)
+                .unwrap_or_else(|| panic!("{before:?} in {text}"))
+                + before.len();
+            let len = text[start..]
+                .find(after)
+                .unwrap_or_else(|| panic!("{after:?} in {text}"));
+            text[start..start + len].to_string()
+        };
+        let range: Vec<f64> = field("elevation ", " deg (")
+            .split("..")
+            .map(|v| v.parse().unwrap())
+            .collect();
+        let covered: u64 = field(" deg (", " of ").parse().unwrap();
+        let total: u64 = field(" of ", " px, ").parse().unwrap();
+        (range, covered, total, stderr(&out))
+    };
+    let (model, covered, total, err) = run(None);
+    let (lo, hi) = (model[0], model[1]);
+    assert_eq!(covered, total, "the model's own range is covered");
+    assert!(!err.contains("warning: no pixel"), "{err}");
+    let (_, covered, total, _) = run(Some(format!("{lo},{}", 2.0 * hi - lo)));
+    let (w, h) = png_size(&pano);
+    assert_eq!(total, u64::from(w) * u64::from(h));
+    // Whole rows are covered or not: half of them, to a row either way.
+    assert_eq!(covered % u64::from(w), 0, "{covered} of {total}");
+    let rows = (covered / u64::from(w)) as f64;
+    assert!(
+        (rows - f64::from(h) / 2.0).abs() <= 1.0,
+        "{rows} of {h} rows"
+    );
+    let (_, covered, _, err) = run(Some(format!("{},{}", hi + 10.0, hi + 20.0)));
+    assert_eq!(covered, 0);
+    assert!(
+        err.contains("warning: no pixel of the view sees the omni image")
+            && err.contains(&format!("the model covers elevations {lo:.2}..{hi:.2} deg")),
+        "{err}"
+    );
+    let black = image::open(&pano).unwrap().to_rgb8();
+    assert!(black.pixels().all(|p| p.0 == [0, 0, 0]));
+}
