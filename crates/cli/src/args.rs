@@ -230,6 +230,51 @@ pub fn load(scene: &Path, set: &[String], problems: Problems) -> Result<LoadedSc
     }
 }
 
+/// This machine's memory for this process, bytes: the total and what is available now,
+/// each the smaller of the system's and its cgroup's (a container's limit). `None` where
+/// `sysinfo` cannot tell.
+pub fn machine_memory_bytes() -> Option<(u64, u64)> {
+    let mut system = sysinfo::System::new().ok()?;
+    system.refresh_memory();
+    let (mut total, mut available) = (system.total_memory(), system.available_memory());
+    if let Some(cgroup) = system.cgroup_limits() {
+        total = total.min(cgroup.total_memory);
+        available = available.min(cgroup.free_memory);
+    }
+    (total > 0).then_some((total, available))
+}
+
+/// Whether a run that needs about `needed` bytes at its peak fits this machine: an input
+/// problem (on `flag`) when it exceeds the total memory, a warning when it exceeds what is
+/// available now. `what` names the run ("a render of 768 x 493 px").
+pub fn memory_check(
+    flag: &str,
+    what: &str,
+    needed: u64,
+    why: &str,
+) -> (Option<String>, Option<String>) {
+    let gb = |b: u64| b as f64 / 1e9;
+    match machine_memory_bytes() {
+        Some((total, _)) if needed > total => (
+            Some(format!(
+                "{flag}: {what} needs about {:.1} GB of memory ({why}), more than this machine's {:.1} GB",
+                gb(needed),
+                gb(total)
+            )),
+            None,
+        ),
+        Some((_, available)) if needed > available => (
+            None,
+            Some(format!(
+                "{what} needs about {:.1} GB of memory ({why}) and {:.1} GB is available now; it may run out",
+                gb(needed),
+                gb(available)
+            )),
+        ),
+        _ => (None, None),
+    }
+}
+
 /// Problems with the output directory, found without creating anything: the directory (or,
 /// when missing, its nearest existing ancestor) must be a writable directory.
 pub(crate) fn output_dir_problem(dir: &Path) -> Option<String> {

@@ -3,7 +3,7 @@
 //! docs/performance.md says what each case does and how to reproduce the figures).
 
 use crate::Failure;
-use crate::args::Problems;
+use crate::args::{Problems, memory_check};
 use katoptra_optics::Vec2;
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_scene::LoadedScene;
@@ -371,6 +371,31 @@ fn settings(args: &BenchArgs) -> Result<Settings, Failure> {
             parsed
         }
     };
+    // The render case keeps the last film of each pool, and from the second repetition on
+    // renders the next one beside it: `PixelSums` (176 bytes) a pixel each. (Measured at
+    // `--reps 1` on two threads, two films: 1.51 GB at 2048 x 2048 px, 5.85 GB at 4096 x
+    // 4096, 360 and 349 bytes a pixel.)
+    if let Some(px) = render_px
+        && (args.cases.is_empty() || args.cases.iter().any(|c| c == "render"))
+    {
+        let pools: u64 = if rayon::current_num_threads() > 1 {
+            2
+        } else {
+            1
+        };
+        let films = pools + u64::from(reps.is_some_and(|r| r > 1));
+        let per_px = size_of::<katoptra_estimate::PixelSums>() as u64 * films;
+        let (problem, warning) = memory_check(
+            "--render-px",
+            &format!("the render case at {px} x {px} px"),
+            (px * px).saturating_mul(per_px),
+            &format!("{films} films of {} bytes a pixel", per_px / films),
+        );
+        p.0.extend(problem);
+        if let Some(w) = warning {
+            eprintln!("warning: {w}");
+        }
+    }
     match (reps, mesh_segments, bundle_rays, render_px, render_spp) {
         (Some(reps), Some(mesh_segments), Some(bundle_rays), Some(render_px), Some(render_spp))
             if p.0.is_empty() =>

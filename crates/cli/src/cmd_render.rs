@@ -1,7 +1,7 @@
 //! `katoptra render`: the omni image the rig records, per path class (docs/rendering.md).
 
 use crate::Failure;
-use crate::args::{Problems, output_dir_problem};
+use crate::args::{Problems, memory_check, output_dir_problem};
 use indicatif::{ProgressBar, ProgressStyle};
 use katoptra_estimate::film::render;
 use katoptra_output::image_out::{PngSettings, write_rendered};
@@ -48,6 +48,12 @@ pub struct RenderArgs {
 
 /// The largest side of a rendered image (what an EXR and a 16-bit PNG header hold comfortably).
 const MAX_RENDER_PX: u64 = 65535;
+
+/// A render's peak memory per pixel of its window, bytes: the film's sums (176), the resolved
+/// layers (108) and the EXR's and PNGs' buffers. Measured with `/usr/bin/time` on the Figure
+/// 3 scene at `--scale 4` and `--scale 8` (2.52 and 9.71 GB for 6.06 and 24.23 million
+/// pixels: 396 bytes a pixel, docs/rendering.md).
+const RENDER_BYTES_PER_PX: u64 = 400;
 
 pub fn run(args: RenderArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
@@ -144,11 +150,34 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
             ));
         }
     }
+    let mut memory_warning = None;
+    if let Some(scene) = scene.as_ref()
+        && crop.is_none_or(|c| c.fits(&scene.rig.camera.sensor))
+    {
+        let window = crop.unwrap_or(PixelWindow::full(&scene.rig.camera.sensor));
+        let flag = if crop.is_some() {
+            "--crop"
+        } else if scale.is_some() {
+            "--scale"
+        } else if width.is_some() || height.is_some() {
+            "--width/--height"
+        } else {
+            "camera.sensor.width_px/height_px"
+        };
+        let (problem, warning) = memory_check(
+            flag,
+            &format!("a render of {} x {} px", window.width, window.height),
+            window.pixel_count().saturating_mul(RENDER_BYTES_PER_PX),
+            "about 400 bytes a pixel; render a --crop of it or a smaller --scale",
+        );
+        lines.extend(problem);
+        memory_warning = warning;
+    }
     let scene = match scene {
         Some(scene) if lines.is_empty() => scene,
         _ => return Err(Failure::Input(lines)),
     };
-    for w in &scene.warnings {
+    for w in scene.warnings.iter().chain(&memory_warning) {
         eprintln!("warning: {w}");
     }
     std::fs::create_dir_all(&args.output).map_err(|e| {

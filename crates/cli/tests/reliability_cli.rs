@@ -723,3 +723,47 @@ fn an_oversized_bench_mesh_is_an_input_error() {
         stderr(&out)
     );
 }
+
+/// `bench --render-px` whose films exceed the machine's memory (16384 x 16384 px, two films
+/// of 176 bytes a pixel, is 94.5 GB) is an input error before any case runs; without the
+/// render case the same flag is not a problem. (On Linux, where the memory is known.)
+#[cfg(target_os = "linux")]
+#[test]
+fn a_bench_render_beyond_the_machines_memory_is_an_input_error() {
+    let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap();
+    let total_kb: u64 = meminfo
+        .lines()
+        .find_map(|l| l.strip_prefix("MemTotal:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap();
+    if total_kb * 1024 > 94_500_000_000 {
+        eprintln!("skipped: this machine has {total_kb} kB, enough for the bench's largest render");
+        return;
+    }
+    let out = katoptra(&[
+        "--threads",
+        "2",
+        "bench",
+        "--case",
+        "render",
+        "--render-px",
+        "16384",
+        "--reps",
+        "1",
+    ]);
+    input_error(
+        &out,
+        "--render-px: the render case at 16384 x 16384 px needs about 94.5 GB",
+    );
+    let out = katoptra(&[
+        "bench",
+        "--case",
+        "spot",
+        "--render-px",
+        "16384",
+        "--reps",
+        "1",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+}

@@ -161,6 +161,67 @@ fn bad_flags_are_all_reported_and_nothing_is_written() {
     assert!(!out_dir.exists());
 }
 
+/// A render whose window needs more memory than the machine has (about 400 bytes a pixel:
+/// 65535 x 65535 px is 1.7 TB) is an input error on the flag or scene value that set its size,
+/// with the estimate, before anything is allocated or created; a crop of the same grid
+/// renders. (On Linux, where the machine's memory is always known.)
+#[cfg(target_os = "linux")]
+#[test]
+fn a_render_larger_than_the_machines_memory_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("out");
+    let o = out_dir.to_str().unwrap();
+    for (args, flag) in [
+        (
+            &["--width", "65535", "--height", "65535"][..],
+            "--width/--height",
+        ),
+        (&["--scale", "85"][..], "--scale"),
+        (
+            &[
+                "--set",
+                "camera.sensor.width_px=65535",
+                "--set",
+                "camera.sensor.height_px=65535",
+            ][..],
+            "camera.sensor.width_px/height_px",
+        ),
+        (
+            &["--scale", "85", "--crop", "0,0,65280,41905"][..],
+            "--crop",
+        ),
+    ] {
+        let mut all = vec!["render", FIG3, "-o", o];
+        all.extend_from_slice(args);
+        let out = katoptra(&all);
+        let e = refused(&out, &format!("{flag}: a render of "));
+        assert!(
+            e.contains("GB of memory (about 400 bytes a pixel")
+                && e.contains("more than this machine's"),
+            "{e}"
+        );
+        assert!(e.contains("1 problem found"), "{e}");
+        assert!(
+            !out_dir.exists(),
+            "{args:?}: the output directory was created"
+        );
+    }
+    let out = katoptra(&[
+        "render",
+        FIG3,
+        "-o",
+        o,
+        "--scale",
+        "85",
+        "--crop",
+        "30000,20000,16,8",
+        "--spp",
+        "1",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("rendered 16 x 8 px"));
+}
+
 #[test]
 fn an_unusable_output_directory_is_named() {
     let dir = tempfile::tempdir().unwrap();
