@@ -43,6 +43,7 @@ use katoptra_trace::{PathClass, trace_footprint};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 // ---------------------------------------------------------------------------------------
 // Images
@@ -1085,22 +1086,30 @@ pub fn unwarp(omni: &OmniImage, model: &UnwarpModel, view: &View) -> RgbImage {
 /// are black: the model is undefined there or the position falls outside the image).
 pub fn unwarp_counted(omni: &OmniImage, model: &UnwarpModel, view: &View) -> (RgbImage, u64) {
     let (w, h) = (view.width(), view.height());
-    let samples: Vec<Option<[f32; 3]>> = (0..h)
+    // A count of whole numbers: the same for any order of the additions.
+    let covered = AtomicU64::new(0);
+    let pixels: Vec<[f32; 3]> = (0..h)
         .into_par_iter()
         .flat_map_iter(|y| {
+            let covered = &covered;
             (0..w).map(move |x| {
                 let d = view.direction(Vec2::new(x as f64, y as f64));
-                model.pixel_of_direction(&d).and_then(|p| omni.sample(p))
+                match model.pixel_of_direction(&d).and_then(|p| omni.sample(p)) {
+                    Some(c) => {
+                        covered.fetch_add(1, Ordering::Relaxed);
+                        c
+                    }
+                    None => [0.0; 3],
+                }
             })
         })
         .collect();
-    let covered = samples.iter().filter(|s| s.is_some()).count() as u64;
     let image = RgbImage {
         width: w,
         height: h,
-        pixels: samples.into_iter().map(|s| s.unwrap_or([0.0; 3])).collect(),
+        pixels,
     };
-    (image, covered)
+    (image, covered.into_inner())
 }
 
 /// SplitMix64 (Steele, Lea and Flood, "Fast splittable pseudorandom number generators",
