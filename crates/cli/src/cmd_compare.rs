@@ -2,14 +2,16 @@
 //! defocus study, Hicks and Perline's resolution figure, tolerances (docs/compare.md).
 
 use crate::Failure;
-use crate::args::{Problems, bundled_scenes_dir, output_dir_problem, scene_not_found};
+use crate::args::{
+    Problems, bundled_scenes_dir, memory_check, output_dir_problem, scene_not_found,
+};
 use katoptra_analysis::compare::{
     CompareInputs, CompareSettings, Sections, baker_nayar_scene, default_cases, paraboloid_scene,
     run,
 };
 use katoptra_analysis::studies::Case;
 use katoptra_output::compare_figures::{CompareMeta, write_compare};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
 pub struct CompareArgs {
@@ -130,8 +132,34 @@ pub fn run_cmd(args: CompareArgs) -> Result<(), Failure> {
     if sections.hicks_perline {
         needed.push(inputs.paraboloid_scene.clone());
     }
+    // The mirrors section renders each rig's omni image at `render_scale` of its sensor, one
+    // at a time (the film's sums, 176 bytes a pixel, and the resolved layers, 108), and keeps
+    // the images (12 bytes a pixel) and their montage to the end. Measured: `compare --quick
+    // --mirrors` of the Figure 3 rig with a 30000 x 20000 px sensor (37.5 million pixels at
+    // scale 0.25) peaked at 10.9 GB (`/usr/bin/time`), 291 bytes a pixel.
+    let render_scale = if args.quick {
+        CompareSettings::quick(seed).render_scale
+    } else {
+        CompareSettings::full(seed).render_scale
+    };
+    // The largest image (pixels, width and height, scene) and all images' pixels.
+    let mut largest: Option<(u64, [u64; 2], &Path)> = None;
+    let mut all_px = 0u64;
     for s in &needed {
-        if let Err(errors) = katoptra_scene::load_scene(s, &[]) {
+        let loaded = katoptra_scene::load_scene(s, &[]);
+        if let Ok(scene) = &loaded
+            && sections.mirrors
+            && inputs.cases.iter().any(|c| &c.scene == s)
+        {
+            let sensor = &scene.rig.camera.sensor;
+            let side = |n: u32| ((f64::from(n) * render_scale).round() as u64).max(1);
+            let (w, h) = (side(sensor.width_px), side(sensor.height_px));
+            if largest.is_none_or(|(px, ..)| w * h > px) {
+                largest = Some((w * h, [w, h], s.as_path()));
+            }
+            all_px = all_px.saturating_add(w * h);
+        }
+        if let Err(errors) = loaded {
             let shown = s.display().to_string();
             let bundled = args.scenes_dir.is_none() && !args.scenes.contains(s);
             for e in errors.0 {
@@ -144,6 +172,21 @@ pub fn run_cmd(args: CompareArgs) -> Result<(), Failure> {
                     e.to_string()
                 });
             }
+        }
+    }
+    if let Some((px, [w, h], scene)) = largest {
+        let (problem, warning) = memory_check(
+            &format!("{}: camera.sensor.width_px/height_px", scene.display()),
+            &format!(
+                "its omni image for the mirror comparison ({w} x {h} px, {render_scale} of the sensor)"
+            ),
+            px.saturating_mul(300)
+                .saturating_add(all_px.saturating_mul(24)),
+            "about 300 bytes a pixel of the largest image and 24 of every image",
+        );
+        p.0.extend(problem);
+        if let Some(w) = warning {
+            eprintln!("warning: {w}");
         }
     }
     if let Some(problem) = output_dir_problem(&args.output) {

@@ -154,3 +154,39 @@ fn bad_flags_and_scenes_exit_2_and_write_nothing() {
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert!(!o.exists());
 }
+
+/// The mirror comparison renders each rig's omni image at a fraction of its sensor; a rig
+/// whose image needs more than the machine's memory (a 65535 x 65535 px sensor at the quick
+/// run's 0.25: 16384 x 16384 px, about 87 GB) is an input error naming the scene and its
+/// sensor, before anything runs or is created; the sections that render nothing still run.
+/// (On Linux, where the machine's memory is always known.)
+#[cfg(target_os = "linux")]
+#[test]
+fn a_rig_whose_omni_image_exceeds_the_memory_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../scenes/lin-bajcsy-2001-fig3.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    scene["camera"]["sensor"]["width_px"] = 65535.into();
+    scene["camera"]["sensor"]["height_px"] = 65535.into();
+    let path = dir.path().join("huge-sensor.json");
+    std::fs::write(&path, scene.to_string()).unwrap();
+    let o = dir.path().join("out");
+    let (p, os) = (path.to_str().unwrap(), o.to_str().unwrap());
+    let out = katoptra(&["compare", p, "-o", os, "--quick", "--mirrors"]);
+    let e = refused(
+        &out,
+        &format!(
+            "{p}: camera.sensor.width_px/height_px: its omni image for the mirror comparison (16384 x 16384 px, 0.25 of the sensor) needs about 87.0 GB of memory"
+        ),
+    );
+    assert!(e.contains("1 problem found"), "{e}");
+    assert!(!o.exists());
+    let out = katoptra(&["compare", p, "-o", os, "--quick", "--hicks-perline"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+}
