@@ -22,7 +22,7 @@ use katoptra_optics::math::direction_from_az_el;
 use katoptra_optics::{Vec2, Vec3};
 use katoptra_scene::MeshCache;
 use katoptra_scene::spec::RunSpec;
-use katoptra_trace::MAX_POINT_DISTANCE_MM;
+use katoptra_trace::{MAX_PIXEL_COORDINATE_PX, MAX_POINT_DISTANCE_MM};
 use rayon::prelude::*;
 use serde::Deserialize;
 use serde_json::value::RawValue;
@@ -762,6 +762,14 @@ pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
                         axis.path,
                         v.text()
                     )),
+                    ProbePath::PixelX | ProbePath::PixelY if x.abs() > MAX_PIXEL_COORDINATE_PX => {
+                        problems.push(format!(
+                            "--vary {}: must be within +-{MAX_PIXEL_COORDINATE_PX:.0e} px (the \
+                             sensor point from which a footprint is traced), got {}",
+                            axis.path,
+                            v.text()
+                        ))
+                    }
                     ProbePath::ElevationDeg if !(-90.0..=90.0).contains(&x) => {
                         problems.push(format!(
                             "--vary {}: must be in [-90, 90], got {}",

@@ -78,6 +78,23 @@ impl Problems {
         }
     }
 
+    /// Whether a sensor point's coordinates are within the traced range
+    /// ([`katoptra_trace::MAX_PIXEL_COORDINATE_PX`]); a problem on `flag` if not.
+    pub fn pixel_in_range(&mut self, flag: &str, pixel: [f64; 2], text: &str) -> bool {
+        let max = katoptra_trace::MAX_PIXEL_COORDINATE_PX;
+        let ok = pixel.iter().all(|c| c.abs() <= max);
+        if !ok {
+            self.push(
+                flag,
+                format!(
+                    "pixel coordinates must be within +-{max:.0e} px (the sensor point from \
+                     which a footprint is traced), got {text:?}"
+                ),
+            );
+        }
+        ok
+    }
+
     /// `n` comma-separated finite numbers.
     pub fn numbers(&mut self, flag: &str, value: &str, n: usize, what: &str) -> Option<Vec<f64>> {
         let parts: Vec<&str> = value.split(',').map(str::trim).collect();

@@ -41,6 +41,7 @@ pub fn run(args: FootprintArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
     let pixel = p
         .numbers("--pixel", &args.pixel, 2, "X,Y (two numbers)")
+        .filter(|v| p.pixel_in_range("--pixel", [v[0], v[1]], &args.pixel))
         .map(|v| Vec2::new(v[0], v[1]));
     let rays = args
         .rays

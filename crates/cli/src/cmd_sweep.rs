@@ -217,6 +217,9 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
     if let Some(d) = &distance {
         p.distance_in_range("--distance-mm", d[0]);
     }
+    if let (Some(px), Some(text)) = (&pixel, &args.pixel) {
+        p.pixel_in_range("--pixel", [px[0], px[1]], text);
+    }
     if let Some(d) = &direction {
         p.elevation_in_range("--point-dir", d);
     }

@@ -511,3 +511,59 @@ fn bench_json_reports_the_mesh_memory() {
         "{heap}"
     );
 }
+
+/// A sensor point farther than 1e9 px is refused by `footprint --pixel`, `sweep --pixel` and
+/// a sweep's `pixel.x_px`/`pixel.y_px` axis: `footprint --pixel 1e160,3` printed NaN
+/// elevations (the squared length of a ray's direction overflows from about 1e154 mm off the
+/// axis). At the limit every ray has a fate and the footprint has no NaN: the table prints
+/// none, and in the JSON only the empty classes have no statistics.
+#[test]
+fn a_sensor_point_beyond_the_traced_range_is_refused() {
+    let needle = "pixel coordinates must be within +-1e9 px";
+    refused(
+        &katoptra(&["footprint", FIG3, "--pixel", "1e160,3"]),
+        &format!("--pixel: {needle}"),
+    );
+    let sweep = |extra: &[&str]| {
+        let mut args = vec![
+            "sweep",
+            FIG3,
+            "--metric",
+            "footprint_elevation_spread_deg",
+            "--rays",
+            "100",
+            "-o",
+            "/tmp/katoptra-never-written.csv",
+        ];
+        args.extend_from_slice(extra);
+        katoptra(&args)
+    };
+    refused(
+        &sweep(&["--pixel", "3,-2e9", "--vary", "camera.stop.f_number=8"]),
+        &format!("--pixel: {needle}"),
+    );
+    refused(
+        &sweep(&["--pixel", "3,3", "--vary", "pixel.x_px=0,1.5e9"]),
+        "--vary pixel.x_px: must be within +-1e9 px",
+    );
+    let at_limit = ["footprint", FIG3, "--pixel", "1e9,-1e9", "--rays", "2000"];
+    let table = katoptra(&at_limit);
+    assert!(table.status.success(), "{}", stderr(&table));
+    assert!(!String::from_utf8_lossy(&table.stdout).contains("NaN"));
+    let mut with_json = at_limit.to_vec();
+    with_json.push("--json");
+    let v = json(&katoptra(&with_json));
+    assert_eq!(v["rays_traced"], 2000);
+    let mut counted = 0;
+    for (name, class) in v["classes"].as_object().unwrap() {
+        let rays = class["rays"].as_u64().unwrap();
+        counted += rays;
+        if rays > 0 {
+            for q in ["mean", "q05", "q50", "q95"] {
+                let e = &class["elevation_deg"][q];
+                assert!(e.as_f64().is_some_and(f64::is_finite), "{name} {q}: {e}");
+            }
+        }
+    }
+    assert_eq!(counted, 2000);
+}

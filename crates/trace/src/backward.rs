@@ -48,6 +48,14 @@ pub struct FootprintTrace {
     pub samples: Vec<FootprintSample>,
 }
 
+/// The largest pixel coordinate (either axis, px) a footprint is traced from: the sensor's
+/// grid is at most 65535 px a side, and 1e9 px is thousands of sensor widths beyond it, where
+/// a pupil ray runs within about 1e-6 rad of the lens plane for the prototype's pitch and
+/// sensor distance. The limit keeps far from where `f64` fails: from about 1e154 mm off the
+/// axis the squared length of a ray's direction overflows and the direction is NaN (with the
+/// prototype's 0.011 mm pitch, `footprint --pixel 1e160,3` printed NaN elevations).
+pub const MAX_PIXEL_COORDINATE_PX: f64 = 1e9;
+
 /// Traces one backward ray for a stop sample `stop_unit` in the unit disk; the pixel's
 /// image offset `image_offset_mm` (`Sensor::image_offset_mm`) decides direct or ghost.
 #[inline]

@@ -18,7 +18,9 @@ pub mod path;
 pub mod render;
 pub mod rng;
 
-pub use backward::{FootprintSample, FootprintTrace, trace_footprint, trace_footprint_into};
+pub use backward::{
+    FootprintSample, FootprintTrace, MAX_PIXEL_COORDINATE_PX, trace_footprint, trace_footprint_into,
+};
 pub use fate::{BlockReason, Fate, FateCounts, PathClass};
 pub use forward::{
     ImportanceRegion, MAX_POINT_DISTANCE_MM, SpotHit, SpotTrace, point_distance_problem, trace_spot,
