@@ -103,11 +103,79 @@ pub struct CheckReport {
 
 /// Elevation (deg) of the world ray a chief ray becomes after reflecting off the mirror,
 /// `None` when it does not reflect.
+/// What a pixel's chief ray meets first, outside the camera.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum ChiefFate {
+    /// Reflected by the mirror's front, into this world elevation (deg).
+    Reflects(f64),
+    /// Stopped by the camera (stop, lens rim), or leaving it away from the lens plane.
+    Camera,
+    /// Passes beside the mirror.
+    Misses,
+    /// Meets the cone's tip or an absorbing face of the mirror's body.
+    Absorbed,
+    /// Meets the back of the reflective surface.
+    Back,
+}
+
+fn chief_fate(rig: &Rig, pixel: Vec2) -> ChiefFate {
+    let Ok(ray) = rig.camera.chief_ray(pixel) else {
+        return ChiefFate::Camera;
+    };
+    match rig.mirror.intersect(&ray, f64::INFINITY) {
+        None => ChiefFate::Misses,
+        Some(hit) => match hit.side {
+            SurfaceSide::Front => {
+                ChiefFate::Reflects(elevation(&reflect(&ray.dir, &hit.normal)).to_degrees())
+            }
+            SurfaceSide::Absorber => ChiefFate::Absorbed,
+            SurfaceSide::Back => ChiefFate::Back,
+        },
+    }
+}
+
 fn chief_elevation(rig: &Rig, pixel: Vec2) -> Option<f64> {
-    let ray = rig.camera.chief_ray(pixel).ok()?;
-    let hit = rig.mirror.intersect(&ray, f64::INFINITY)?;
-    (hit.side == SurfaceSide::Front)
-        .then(|| elevation(&reflect(&ray.dir, &hit.normal)).to_degrees())
+    match chief_fate(rig, pixel) {
+        ChiefFate::Reflects(e) => Some(e),
+        _ => None,
+    }
+}
+
+/// Why none of `pixels`' chief rays reflects, from what each of them meets; `None` when one
+/// does. When every one meets the tip (the pupil at the tip), the reason the paper's pinhole
+/// model has no image at all.
+fn no_reflection_note(rig: &Rig, pixels: &[Vec2]) -> Option<String> {
+    let fates: Vec<ChiefFate> = pixels.iter().map(|&p| chief_fate(rig, p)).collect();
+    if fates.iter().any(|f| matches!(f, ChiefFate::Reflects(_))) {
+        return None;
+    }
+    let count = |f: ChiefFate| fates.iter().filter(|&&x| x == f).count();
+    let n = fates.len();
+    if count(ChiefFate::Absorbed) == n {
+        return Some(
+            "no chief ray reflects: every ray through the entrance pupil centre meets the cone's tip \
+             (or its truncation face), so a pinhole camera there sees nothing; only the finite pupil \
+             collects light"
+                .to_string(),
+        );
+    }
+    let parts: Vec<String> = [
+        (
+            ChiefFate::Absorbed,
+            "meet the cone's tip or an absorbing face",
+        ),
+        (ChiefFate::Misses, "pass beside the mirror"),
+        (ChiefFate::Back, "meet the back of the mirror"),
+        (ChiefFate::Camera, "are stopped in the camera"),
+    ]
+    .iter()
+    .filter(|(f, _)| count(*f) > 0)
+    .map(|&(f, what)| format!("{} {what}", count(f)))
+    .collect();
+    Some(format!(
+        "no chief ray reflects: of the central column's {n} chief rays, {}",
+        parts.join(", ")
+    ))
 }
 
 fn range(values: impl Iterator<Item = f64>) -> Option<[f64; 2]> {
@@ -208,16 +276,14 @@ pub fn check_report(scene: &LoadedScene) -> CheckReport {
                 tip_truncation_mm: c.z_tip,
                 base_radius_mm: c.radial_range().1,
                 elevation_range_formula_deg: formula,
-                elevation_range_traced_deg: range(column.iter().filter_map(|&p| chief_elevation(rig, p))),
-                elevation_range_traced_full_sensor_deg: range(
-                    grid.chain(column.iter().copied()).filter_map(|p| chief_elevation(rig, p)),
+                elevation_range_traced_deg: range(
+                    column.iter().filter_map(|&p| chief_elevation(rig, p)),
                 ),
-                note: (column.iter().all(|&p| chief_elevation(rig, p).is_none())).then(|| {
-                    "no chief ray reflects: every ray through the entrance pupil centre meets the cone's tip \
-                     (or its truncation face), so a pinhole camera there sees nothing; only the finite pupil \
-                     collects light"
-                        .to_string()
-                }),
+                elevation_range_traced_full_sensor_deg: range(
+                    grid.chain(column.iter().copied())
+                        .filter_map(|p| chief_elevation(rig, p)),
+                ),
+                note: no_reflection_note(rig, &column),
             })
         }
         _ => None,

@@ -567,3 +567,36 @@ fn a_sensor_point_beyond_the_traced_range_is_refused() {
     }
     assert_eq!(counted, 2000);
 }
+
+/// `check`'s note on a cone whose chief rays do not reflect says what they meet instead. With
+/// the pupil at the tip (the Figure 2 rig) every chief ray meets the tip. With the Figure 3
+/// lens 1e5 mm below the tip every one passes beside the mirror: the central column's rays
+/// nearest the axis are half a pixel (6.5 um) off it at the sensor, 10.68 mm behind the
+/// pupil, so 1e5 mm up they are 60.9 mm from the axis, beyond the cone's 53.66 mm base
+/// radius. (It said "every ray ... meets the cone's tip" for both.)
+#[test]
+fn check_says_what_the_chief_rays_meet_when_none_reflects() {
+    let note = |args: &[&str]| {
+        let mut all = vec!["check"];
+        all.extend_from_slice(args);
+        all.push("--json");
+        json(&katoptra(&all))["cone"]["note"]
+            .as_str()
+            .unwrap_or_default()
+            .to_string()
+    };
+    let tip = note(&["scenes/lin-bajcsy-2001-fig2.json"]);
+    assert!(
+        tip.starts_with("no chief ray reflects: every ray through the entrance pupil centre meets the cone's tip"),
+        "{tip}"
+    );
+    // 0.5 px x 0.013 mm / 10.68 mm x (1e5 - 40) mm: the nearest ray at the base's height.
+    let nearest_mm = 0.5 * 0.013 / 10.68 * (1e5 - 40.0);
+    assert!(nearest_mm > 53.664, "{nearest_mm}");
+    let far = note(&[FIG3, "--set", "camera.lens_center_from_viewpoint_mm=1e5"]);
+    assert_eq!(
+        far,
+        "no chief ray reflects: of the central column's 494 chief rays, 494 pass beside the mirror"
+    );
+    assert_eq!(note(&[FIG3]), "", "the Figure 3 rig's chief rays reflect");
+}
