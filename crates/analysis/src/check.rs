@@ -101,8 +101,6 @@ pub struct CheckReport {
     pub warnings: Vec<String>,
 }
 
-/// Elevation (deg) of the world ray a chief ray becomes after reflecting off the mirror,
-/// `None` when it does not reflect.
 /// What a pixel's chief ray meets first, outside the camera.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum ChiefFate {
@@ -134,6 +132,8 @@ fn chief_fate(rig: &Rig, pixel: Vec2) -> ChiefFate {
     }
 }
 
+/// Elevation (deg) of the world ray a chief ray becomes after reflecting off the mirror,
+/// `None` when it does not reflect.
 fn chief_elevation(rig: &Rig, pixel: Vec2) -> Option<f64> {
     match chief_fate(rig, pixel) {
         ChiefFate::Reflects(e) => Some(e),
