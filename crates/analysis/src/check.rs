@@ -132,20 +132,21 @@ fn chief_fate(rig: &Rig, pixel: Vec2) -> ChiefFate {
     }
 }
 
-/// Elevation (deg) of the world ray a chief ray becomes after reflecting off the mirror,
-/// `None` when it does not reflect.
-fn chief_elevation(rig: &Rig, pixel: Vec2) -> Option<f64> {
-    match chief_fate(rig, pixel) {
-        ChiefFate::Reflects(e) => Some(e),
-        _ => None,
+impl ChiefFate {
+    /// Elevation (deg) of the world ray the chief ray becomes after reflecting off the
+    /// mirror, `None` when it does not reflect.
+    fn elevation_deg(self) -> Option<f64> {
+        match self {
+            ChiefFate::Reflects(e) => Some(e),
+            _ => None,
+        }
     }
 }
 
-/// Why none of `pixels`' chief rays reflects, from what each of them meets; `None` when one
-/// does. When every one meets the tip (the pupil at the tip), the reason the paper's pinhole
-/// model has no image at all.
-fn no_reflection_note(rig: &Rig, pixels: &[Vec2]) -> Option<String> {
-    let fates: Vec<ChiefFate> = pixels.iter().map(|&p| chief_fate(rig, p)).collect();
+/// Why none of the chief rays whose `fates` are given reflects; `None` when one does. When
+/// every one meets the tip (the pupil at the tip), the reason the paper's pinhole model has
+/// no image at all.
+fn no_reflection_note(fates: &[ChiefFate]) -> Option<String> {
     if fates.iter().any(|f| matches!(f, ChiefFate::Reflects(_))) {
         return None;
     }
@@ -270,20 +271,20 @@ pub fn check_report(scene: &LoadedScene) -> CheckReport {
                     )
                 })
             });
+            let column_fates: Vec<ChiefFate> = column.iter().map(|&p| chief_fate(rig, p)).collect();
+            let column_elevations = column_fates.iter().filter_map(|f| f.elevation_deg());
             Some(ConeReport {
                 apex_angle_deg: alpha,
                 height_mm: c.z_base,
                 tip_truncation_mm: c.z_tip,
                 base_radius_mm: c.radial_range().1,
                 elevation_range_formula_deg: formula,
-                elevation_range_traced_deg: range(
-                    column.iter().filter_map(|&p| chief_elevation(rig, p)),
-                ),
+                elevation_range_traced_deg: range(column_elevations.clone()),
                 elevation_range_traced_full_sensor_deg: range(
-                    grid.chain(column.iter().copied())
-                        .filter_map(|p| chief_elevation(rig, p)),
+                    grid.filter_map(|p| chief_fate(rig, p).elevation_deg())
+                        .chain(column_elevations),
                 ),
-                note: no_reflection_note(rig, &column),
+                note: no_reflection_note(&column_fates),
             })
         }
         _ => None,

@@ -262,33 +262,25 @@ pub fn machine_memory_bytes() -> Option<(u64, u64)> {
 }
 
 /// Whether a run that needs about `needed` bytes at its peak fits this machine: an input
-/// problem (on `flag`) when it exceeds the total memory, a warning when it exceeds what is
-/// available now. `what` names the run ("a render of 768 x 493 px").
-pub fn memory_check(
-    flag: &str,
-    what: &str,
-    needed: u64,
-    why: &str,
-) -> (Option<String>, Option<String>) {
+/// problem (on `flag`) when it exceeds the total memory; when it exceeds only what is
+/// available now, a warning on stderr. `what` names the run ("a render of 768 x 493 px").
+pub fn memory_check(flag: &str, what: &str, needed: u64, why: &str) -> Option<String> {
     let gb = |b: u64| b as f64 / 1e9;
     match machine_memory_bytes() {
-        Some((total, _)) if needed > total => (
-            Some(format!(
-                "{flag}: {what} needs about {:.1} GB of memory ({why}), more than this machine's {:.1} GB",
-                gb(needed),
-                gb(total)
-            )),
-            None,
-        ),
-        Some((_, available)) if needed > available => (
-            None,
-            Some(format!(
-                "{what} needs about {:.1} GB of memory ({why}) and {:.1} GB is available now; it may run out",
+        Some((total, _)) if needed > total => Some(format!(
+            "{flag}: {what} needs about {:.1} GB of memory ({why}), more than this machine's {:.1} GB",
+            gb(needed),
+            gb(total)
+        )),
+        Some((_, available)) if needed > available => {
+            eprintln!(
+                "warning: {what} needs about {:.1} GB of memory ({why}) and {:.1} GB is available now; it may run out",
                 gb(needed),
                 gb(available)
-            )),
-        ),
-        _ => (None, None),
+            );
+            None
+        }
+        _ => None,
     }
 }
 

@@ -385,16 +385,12 @@ fn settings(args: &BenchArgs) -> Result<Settings, Failure> {
         };
         let films = pools + u64::from(reps.is_some_and(|r| r > 1));
         let per_px = size_of::<katoptra_estimate::PixelSums>() as u64 * films;
-        let (problem, warning) = memory_check(
+        p.0.extend(memory_check(
             "--render-px",
             &format!("the render case at {px} x {px} px"),
             (px * px).saturating_mul(per_px),
             &format!("{films} films of {} bytes a pixel", per_px / films),
-        );
-        p.0.extend(problem);
-        if let Some(w) = warning {
-            eprintln!("warning: {w}");
-        }
+        ));
     }
     match (reps, mesh_segments, bundle_rays, render_px, render_spp) {
         (Some(reps), Some(mesh_segments), Some(bundle_rays), Some(render_px), Some(render_spp))

@@ -175,7 +175,7 @@ pub fn run_cmd(args: CompareArgs) -> Result<(), Failure> {
         }
     }
     if let Some((px, [w, h], scene)) = largest {
-        let (problem, warning) = memory_check(
+        p.0.extend(memory_check(
             &format!("{}: camera.sensor.width_px/height_px", scene.display()),
             &format!(
                 "its omni image for the mirror comparison ({w} x {h} px, {render_scale} of the sensor)"
@@ -183,11 +183,7 @@ pub fn run_cmd(args: CompareArgs) -> Result<(), Failure> {
             px.saturating_mul(300)
                 .saturating_add(all_px.saturating_mul(24)),
             "about 300 bytes a pixel of the largest image and 24 of every image",
-        );
-        p.0.extend(problem);
-        if let Some(w) = warning {
-            eprintln!("warning: {w}");
-        }
+        ));
     }
     if let Some(problem) = output_dir_problem(&args.output) {
         p.0.push(problem);

@@ -150,7 +150,6 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
             ));
         }
     }
-    let mut memory_warning = None;
     if let Some(scene) = scene.as_ref()
         && crop.is_none_or(|c| c.fits(&scene.rig.camera.sensor))
     {
@@ -164,20 +163,18 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
         } else {
             "camera.sensor.width_px/height_px"
         };
-        let (problem, warning) = memory_check(
+        lines.extend(memory_check(
             flag,
             &format!("a render of {} x {} px", window.width, window.height),
             window.pixel_count().saturating_mul(RENDER_BYTES_PER_PX),
             "about 400 bytes a pixel; render a --crop of it or a smaller --scale",
-        );
-        lines.extend(problem);
-        memory_warning = warning;
+        ));
     }
     let scene = match scene {
         Some(scene) if lines.is_empty() => scene,
         _ => return Err(Failure::Input(lines)),
     };
-    for w in scene.warnings.iter().chain(&memory_warning) {
+    for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
     std::fs::create_dir_all(&args.output).map_err(|e| {

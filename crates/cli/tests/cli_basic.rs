@@ -283,7 +283,7 @@ fn a_world_point_beyond_the_traced_range_is_refused() {
         "--vary point.distance_mm: must be at most 1e12",
     );
     let at_limit = ["spot", FIG3, "--direction", "30,8", "--distance-mm", "1e12"];
-    assert_eq!(katoptra(&at_limit).status.code(), Some(0));
+    ok(&katoptra(&at_limit));
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("far.csv");
     let out = katoptra(&[
@@ -300,12 +300,7 @@ fn a_world_point_beyond_the_traced_range_is_refused() {
         "-o",
         csv.to_str().unwrap(),
     ]);
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&out);
     let text = std::fs::read_to_string(&csv).unwrap();
     let rows: Vec<&str> = text
         .lines()
@@ -548,7 +543,7 @@ fn a_sensor_point_beyond_the_traced_range_is_refused() {
     );
     let at_limit = ["footprint", FIG3, "--pixel", "1e9,-1e9", "--rays", "2000"];
     let table = katoptra(&at_limit);
-    assert!(table.status.success(), "{}", stderr(&table));
+    ok(&table);
     assert!(!String::from_utf8_lossy(&table.stdout).contains("NaN"));
     let mut with_json = at_limit.to_vec();
     with_json.push("--json");

@@ -188,5 +188,5 @@ fn a_rig_whose_omni_image_exceeds_the_memory_is_refused() {
     assert!(e.contains("1 problem found"), "{e}");
     assert!(!o.exists());
     let out = katoptra(&["compare", p, "-o", os, "--quick", "--hicks-perline"]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    ok(&out);
 }

@@ -765,5 +765,5 @@ fn a_bench_render_beyond_the_machines_memory_is_an_input_error() {
         "1",
         "--json",
     ]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    ok(&out);
 }

@@ -218,7 +218,7 @@ fn a_render_larger_than_the_machines_memory_is_refused() {
         "--spp",
         "1",
     ]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    ok(&out);
     assert!(String::from_utf8_lossy(&out.stdout).starts_with("rendered 16 x 8 px"));
 }
 

@@ -212,7 +212,7 @@ fn the_share_of_the_view_from_the_omni_image_is_reported() {
             args.extend(["--elevation-range".into(), r]);
         }
         let out = katoptra(&args.iter().map(String::as_str).collect::<Vec<_>>());
-        assert!(out.status.success(), "{}", stderr(&out));
+        ok(&out);
         let text = String::from_utf8_lossy(&out.stdout).into_owned();
         // "... elevation LO..HI deg (C of T px, P %, from the omni image); wrote ..."
         let field = |before: &str, after: &str| -> String {
