@@ -108,8 +108,8 @@ pub(crate) fn build(
     };
     let camera = build_camera(&mut cx, &spec.camera);
     let mirror = build_mirror(&mut cx, &spec.mirror);
-    if let (Some(camera), Some((_, z_near))) = (&camera, &mirror) {
-        check_clearance(&mut cx, &spec.camera, camera, *z_near);
+    if let (Some(camera), Some((_, nearest))) = (&camera, &mirror) {
+        check_clearance(&mut cx, &spec.camera, camera, nearest);
     }
     let lens_from_viewpoint = spec.camera.lens_center_from_viewpoint_mm;
     let occluders: Vec<Option<Occluder>> = spec
@@ -490,9 +490,8 @@ fn mirror_shape(cx: &mut Ctx, m: &MirrorSpec) -> Option<MirrorShape> {
     }
 }
 
-/// The mirror and the smallest system-frame z of its surface (its nearest point to the
-/// camera).
-fn build_mirror(cx: &mut Ctx, m: &MirrorSpec) -> Option<(Mirror, f64)> {
+/// The mirror and its nearest point to the camera.
+fn build_mirror(cx: &mut Ctx, m: &MirrorSpec) -> Option<(Mirror, Nearest)> {
     let shape = mirror_shape(cx, m);
     let repr = m.representation;
     if repr != Representation::File {
@@ -614,43 +613,76 @@ fn build_mirror(cx: &mut Ctx, m: &MirrorSpec) -> Option<(Mirror, f64)> {
     if !(reflectance_ok && pose_ok) {
         return None;
     }
-    // The surface's nearest point to the camera, in the system frame.
-    let z_near = match &geometry {
+    // The surface's nearest point to the camera in the system frame, placed by the pose and,
+    // for the clearance message, unposed.
+    let nearest_z = |placement: &Isometry3<f64>| match &geometry {
         MirrorGeometry::Analytic(s)
         | MirrorGeometry::Mesh {
             reference: Some(s), ..
-        } => nearest_z_of_shape(s, &system_from_mirror),
+        } => nearest_z_of_shape(s, placement),
         MirrorGeometry::Mesh { mesh, .. } => mesh
             .vertices()
             .iter()
-            .map(|v| system_from_mirror.transform_point(&(*v).into()).z)
+            .map(|v| placement.transform_point(&(*v).into()).z)
             .fold(f64::INFINITY, f64::min),
+    };
+    let nearest = Nearest {
+        z_mm: nearest_z(&system_from_mirror),
+        unposed_z_mm: (system_from_mirror != Isometry3::identity())
+            .then(|| nearest_z(&Isometry3::identity())),
     };
     Some((
         Mirror::new(geometry, m.reflectance, system_from_mirror),
-        z_near,
+        nearest,
     ))
 }
 
+/// The mirror surface's smallest system-frame z (its nearest point to the camera).
+struct Nearest {
+    z_mm: f64,
+    /// The same without `mirror.pose`, when the pose is not the identity.
+    unposed_z_mm: Option<f64>,
+}
+
+/// The smallest system-frame z of a surface of revolution placed by `pose`.
+///
+/// A point `(r cos phi, r sin phi, z(r))` lands at `t_z + a r cos phi + b r sin phi + c z(r)`,
+/// with `(a, b, c)` the rotation's third row; its minimum over `phi` is
+/// `t_z - r sqrt(a^2 + b^2) + c z(r)` (the amplitude of a sinusoid). That is a function of `r`
+/// alone: sampled on 64 radii and, around the smallest sample, refined by golden-section search.
+/// With `c = cos(tilt_x) cos(tilt_y) >= 0`, it is linear in `r` for a cone and a plane,
+/// convex for the paraboloid, hyperboloid and sphere (convex profiles) and concave for the
+/// ellipsoid: its minimum is at a rim sample, or inside the bracket the search refines. The
+/// smallest sample is kept too, so the result is never above the sampled one. (An earlier
+/// version sampled 90 azimuths and overestimated the tilted Figure 3 cone's by 0.028 mm.)
 fn nearest_z_of_shape(s: &MirrorShape, pose: &Isometry3<f64>) -> f64 {
+    let row = pose
+        .rotation
+        .to_rotation_matrix()
+        .into_inner()
+        .row(2)
+        .into_owned();
+    let (ab, c) = (row[0].hypot(row[1]), row[2]);
+    let z_at = |r: f64| pose.translation.z - r * ab + c * s.profile(r).0;
     let (r0, r1) = s.radial_range();
     let n_r = 64;
-    let n_az = if *pose == Isometry3::identity() {
-        1
-    } else {
-        90
-    };
-    let mut z_min = f64::INFINITY;
-    for i in 0..=n_r {
-        let r = r0 + (r1 - r0) * i as f64 / n_r as f64;
-        let (z, _, _) = s.profile(r);
-        for j in 0..n_az {
-            let phi = std::f64::consts::TAU * j as f64 / n_az as f64;
-            let p = Vec3::new(r * phi.cos(), r * phi.sin(), z);
-            z_min = z_min.min(pose.transform_point(&p.into()).z);
+    let radius = |i: usize| r0 + (r1 - r0) * i as f64 / n_r as f64;
+    let best = (0..=n_r)
+        .min_by(|&i, &j| z_at(radius(i)).total_cmp(&z_at(radius(j))))
+        .unwrap_or(0);
+    let (mut lo, mut hi) = (radius(best.saturating_sub(1)), radius((best + 1).min(n_r)));
+    let golden = (5f64.sqrt() - 1.0) / 2.0;
+    for _ in 0..60 {
+        let (m1, m2) = (hi - golden * (hi - lo), lo + golden * (hi - lo));
+        if z_at(m1) < z_at(m2) {
+            hi = m2;
+        } else {
+            lo = m1;
         }
     }
-    z_min
+    [z_at(radius(best)), z_at(lo), z_at(hi)]
+        .into_iter()
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// `flipped`: the scene's `mirror.mesh.flip_normals`, so that the facing warning proposes the
@@ -676,39 +708,73 @@ fn mesh_warnings(cx: &mut Ctx, mesh: &MeshMirror, flipped: bool, what: &str) {
     }
 }
 
-/// The lens plane (and a front stop) must not reach into the mirror.
-fn check_clearance(cx: &mut Ctx, c: &CameraSpec, camera: &Camera, z_near: f64) {
-    if !z_near.is_finite() {
+/// The lens plane (and a front stop) must not reach into the mirror. When the mirror would
+/// clear the plane unposed, the problem is the pose's and is named on `mirror.pose`.
+fn check_clearance(cx: &mut Ctx, c: &CameraSpec, camera: &Camera, nearest: &Nearest) {
+    if !nearest.z_mm.is_finite() {
         return;
     }
-    let tol = 1e-9 * (1.0 + z_near.abs());
+    let inside = |z_plane: f64, z_mirror: f64| z_plane > z_mirror + 1e-9 * (1.0 + z_mirror.abs());
+    // The plane's clash, on the pose when the unposed mirror clears it.
+    // `own_reason` ends the message on `own_path`; `own_fix` is that path's remedy.
+    let clash = |cx: &mut Ctx,
+                 plane: &str,
+                 z_plane: f64,
+                 own_path: &str,
+                 own_reason: &str,
+                 own_fix: &str| {
+        match nearest.unposed_z_mm {
+            Some(z_unposed) if z_unposed.is_finite() && !inside(z_plane, z_unposed) => cx.err(
+                "mirror.pose",
+                format!(
+                    "the pose brings the mirror's nearest point to system z = {} mm (unposed it is at z = {} mm), beyond the {plane} plane (z = {} mm): the {plane} would be inside the mirror (a smaller pose clears it, or {own_fix})",
+                    num(nearest.z_mm),
+                    num(z_unposed),
+                    num(z_plane),
+                ),
+            ),
+            _ => cx.err(
+                own_path,
+                format!(
+                    "the {plane} plane (system z = {} mm) lies beyond the mirror's nearest point (z = {} mm): the {plane} would be inside the mirror{own_reason}",
+                    num(z_plane),
+                    num(nearest.z_mm),
+                ),
+            ),
+        }
+    };
     let z_lens = camera.lens_z_system;
-    if z_lens > z_near + tol {
-        cx.err(
+    if inside(z_lens, nearest.z_mm) {
+        clash(
+            cx,
+            "lens",
+            z_lens,
             "camera.lens_center_from_viewpoint_mm",
-            format!(
-                "the lens plane (system z = {} mm) lies beyond the mirror's nearest point (z = {} mm): the lens would be inside the mirror (lens_center_from_viewpoint_mm must be at least {})",
-                num(z_lens),
-                num(z_near),
-                num(-z_near)
+            &format!(
+                " (lens_center_from_viewpoint_mm must be at least {})",
+                num(-nearest.z_mm)
+            ),
+            &format!(
+                "camera.lens_center_from_viewpoint_mm of at least {}",
+                num(-nearest.z_mm)
             ),
         );
         return;
     }
     let z_stop = z_lens + camera.stop.z_mm;
-    if camera.stop.z_mm > 0.0 && z_stop > z_near + tol {
+    if camera.stop.z_mm > 0.0 && inside(z_stop, nearest.z_mm) {
         let path = if c.stop.position == StopPosition::Offset {
             "camera.stop.offset_mm"
         } else {
             "camera.stop.position"
         };
-        cx.err(
+        clash(
+            cx,
+            "stop",
+            z_stop,
             path,
-            format!(
-                "the stop plane (system z = {} mm) lies beyond the mirror's nearest point (z = {} mm): the stop would be inside the mirror",
-                num(z_stop),
-                num(z_near)
-            ),
+            "",
+            &format!("a stop nearer the lens ({path})"),
         );
     }
 }

@@ -72,3 +72,137 @@ fn zero_area_pupils_are_errors() {
     let scene = load_value(&v, &[]).unwrap();
     assert!(scene.rig.camera.stop.radius_mm > 0.0);
 }
+
+/// The smallest system z of a surface of revolution `z(r)`, `r` in `[0, r_max]`, placed by
+/// the pose `Ry(tilt_y) Rx(tilt_x)` (docs/scene-format.md, `mirror.pose`), by brute force
+/// on a grid of 400 radii (and the rim) by 4000 azimuths. The grid's points are on the
+/// surface, so it is at or above the true minimum; at the rim of the Figure 3 cone it is
+/// above by at most `R (1 - cos(pi / 4000)) = 1.7e-5` mm.
+fn brute_force_nearest_z(z_of_r: impl Fn(f64) -> f64, r_max: f64, tilt_deg: [f64; 2]) -> f64 {
+    let (tx, ty) = (tilt_deg[0].to_radians(), tilt_deg[1].to_radians());
+    let mut z_min = f64::INFINITY;
+    for i in 0..=400 {
+        let r = r_max * i as f64 / 400.0;
+        let z = z_of_r(r);
+        for j in 0..4000 {
+            let phi = std::f64::consts::TAU * j as f64 / 4000.0;
+            let (x, y) = (r * phi.cos(), r * phi.sin());
+            // Rx(tx), then Ry(ty): only the system z is needed.
+            let (y1, z1) = (y * tx.cos() - z * tx.sin(), y * tx.sin() + z * tx.cos());
+            let _ = y1;
+            z_min = z_min.min(-x * ty.sin() + z1 * ty.cos());
+        }
+    }
+    z_min
+}
+
+/// The depth `-z` of the nearest point that the clearance message gives ("... of at least N").
+fn required_depth(e: &str) -> f64 {
+    let tail = e
+        .split("of at least ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("{e}"));
+    tail.trim_end_matches(|c: char| !c.is_ascii_digit())
+        .parse()
+        .unwrap_or_else(|_| panic!("{e}"))
+}
+
+#[test]
+fn a_pose_that_brings_the_mirror_onto_the_lens_is_named_and_measured_exactly() {
+    // The base cone: apex 106.6 deg, 40 mm high, tip at the viewpoint, z(r) = r cot(53.3 deg).
+    let beta = 53.3f64.to_radians();
+    let cone = |r: f64| r / beta.tan();
+    let cone_rim = 40.0 * beta.tan();
+    // A paraboloid, F = 10 mm, rim 40 mm: z(r) = r^2 / 40 - 10, its vertex 10 mm toward the
+    // camera. Tilted 45 deg its nearest point is inside the rim, at r = 2 F tan(45 deg) =
+    // 20 mm, z = -20 sin(45 deg) = -14.14 mm.
+    let parab = |r: f64| r * r / 40.0 - 10.0;
+    let parab_set = [
+        "mirror.kind=paraboloid",
+        "mirror.focal_length_mm=10",
+        "mirror.rim_radius_mm=40",
+    ];
+    // (name, profile, rim radius, tilts, overrides, a lens position that clears the unposed
+    // mirror but not the posed one)
+    type Case<'a> = (
+        &'a str,
+        &'a dyn Fn(f64) -> f64,
+        f64,
+        [f64; 2],
+        &'a [&'a str],
+        f64,
+    );
+    let cases: [Case; 3] = [
+        ("cone, tilt_x 60", &cone, cone_rim, [60.0, 0.0], &[], 6.0),
+        (
+            "cone, tilt 30 / -40",
+            &cone,
+            cone_rim,
+            [30.0, -40.0],
+            &[],
+            6.0,
+        ),
+        (
+            "paraboloid, tilt_x 45",
+            &parab,
+            40.0,
+            [45.0, 0.0],
+            &parab_set,
+            12.0,
+        ),
+    ];
+    for (name, z_of_r, r_max, tilt, extra, clear_unposed_mm) in cases {
+        let brute = -brute_force_nearest_z(z_of_r, r_max, tilt);
+        let tilt_x = format!("mirror.pose.tilt_x_deg={}", tilt[0]);
+        let tilt_y = format!("mirror.pose.tilt_y_deg={}", tilt[1]);
+        let at = |lens_mm: f64| {
+            let lens = format!("camera.lens_center_from_viewpoint_mm={lens_mm}");
+            let mut set: Vec<&str> = extra.to_vec();
+            set.extend([tilt_x.as_str(), tilt_y.as_str(), lens.as_str()]);
+            load_value(&base(), &set)
+        };
+        // The lens is inside the posed mirror but clears the unposed one: the pose is named.
+        assert!(
+            load_value(
+                &base(),
+                &[
+                    extra,
+                    &[format!("camera.lens_center_from_viewpoint_mm={clear_unposed_mm}").as_str()]
+                ]
+                .concat()
+            )
+            .is_ok(),
+            "{name}: the unposed mirror does not clear the lens"
+        );
+        let e = at(clear_unposed_mm)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(e.contains("mirror.pose: the pose brings"), "{name}: {e}");
+        assert!(
+            !e.contains("camera.lens_center_from_viewpoint_mm:"),
+            "{name}: {e}"
+        );
+        // The depth it asks for is the brute-force one, to its printed 6 decimals (the grid is
+        // above the true minimum by < 2e-5 mm at the cone's rim, and less at a smooth interior
+        // minimum).
+        let asked = required_depth(&e);
+        assert!(
+            asked >= brute - 1e-6 && asked - brute < 3e-5,
+            "{name}: asked {asked}, brute force {brute}"
+        );
+        // 0.1 um deeper it loads; 0.1 um shallower the lens is inside the mirror. The old
+        // 90-azimuth sampling accepted the cone 28 um inside.
+        at(brute + 1e-4).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(
+            at(brute - 1e-4).is_err(),
+            "{name}: 0.1 um inside the mirror loaded"
+        );
+    }
+    // Unposed, the lens's own field is still the one named.
+    let e = errors_of(&base(), &["camera.lens_center_from_viewpoint_mm=-2"]);
+    assert!(
+        e.contains("camera.lens_center_from_viewpoint_mm: the lens plane"),
+        "{e}"
+    );
+}

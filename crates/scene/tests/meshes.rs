@@ -165,7 +165,8 @@ fn lens_inside_a_file_mesh_is_caught() {
     // z = -6 + ... : the tip is at z = -5 > -6, fine; at 7 mm it is at -7 < -6: inside.
     let v = file_scene(&path, &[("/mirror/pose/axial_offset_mm", json!(-7.0))]);
     let e = errors_of(&v, &[]);
-    assert!(e.starts_with("camera.lens_center_from_viewpoint_mm: the lens plane (system z = -6 mm) lies beyond the mirror's nearest point (z = -7 mm)"), "{e}");
+    // Unposed the mesh clears the lens, so the pose is named (build.rs, check_clearance).
+    assert!(e.starts_with("mirror.pose: the pose brings the mirror's nearest point to system z = -7 mm (unposed it is at z = 0 mm), beyond the lens plane (z = -6 mm)"), "{e}");
     assert!(
         load_value(
             &file_scene(&path, &[("/mirror/pose/axial_offset_mm", json!(-5.0))]),
