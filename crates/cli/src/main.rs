@@ -126,10 +126,13 @@ impl From<katoptra_scene::SceneErrors> for Failure {
     }
 }
 
-/// A closed stdout (`katoptra spot ... --json | head`) ends the process quietly with the
-/// shell's status for SIGPIPE, 141, as Unix tools end, instead of `println!`'s panic. Output
-/// files are complete by then: every command prints after writing them.
-fn quiet_broken_pipe() {
+/// A failed write to a standard stream ends the process with a message instead of
+/// `println!`'s panic (exit 101 and a backtrace hint). A closed stdout (`katoptra spot ...
+/// --json | head`) ends it quietly with the shell's status for SIGPIPE, 141, as Unix tools
+/// end; any other stdout error (a full disk: `> /dev/full`, `ulimit -f`) is an output error,
+/// exit code 2, named on stderr; a failed stderr ends it with exit code 2 and nothing more to
+/// say. Output files are complete by then: every command prints after writing them.
+fn quiet_stream_failures() {
     let default = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
         let payload = info.payload();
@@ -138,8 +141,19 @@ fn quiet_broken_pipe() {
             .map(String::as_str)
             .or_else(|| payload.downcast_ref::<&str>().copied())
             .unwrap_or("");
-        if msg.starts_with("failed printing to stdout") && msg.contains("Broken pipe") {
-            std::process::exit(141);
+        if let Some(reason) = msg.strip_prefix("failed printing to stdout: ") {
+            if reason.contains("Broken pipe") {
+                std::process::exit(141);
+            }
+            use std::io::Write;
+            let _ = writeln!(
+                std::io::stderr(),
+                "error: cannot write output: standard output: {reason}"
+            );
+            std::process::exit(2);
+        }
+        if msg.starts_with("failed printing to stderr") {
+            std::process::exit(2);
         }
         default(info);
     }));
@@ -150,7 +164,7 @@ fn quiet_broken_pipe() {
 const MAX_THREADS: u64 = 4096;
 
 fn main() -> ExitCode {
-    quiet_broken_pipe();
+    quiet_stream_failures();
     let cli = Cli::parse();
     interrupt::install();
     // A bad `--threads` is reported by the command with its own problems (nothing runs).

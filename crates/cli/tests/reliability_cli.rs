@@ -705,6 +705,54 @@ fn a_closed_stdout_ends_quietly() {
     }
 }
 
+/// A stdout that cannot be written (`> /dev/full`: ENOSPC on the first write) is an output
+/// error naming standard output, exit code 2, not `println!`'s panic (exit 101); a stderr that
+/// cannot be written ends an error run with its exit code 2 as well.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_full_standard_stream_is_an_output_error_not_a_panic() {
+    let full = || {
+        std::fs::File::options()
+            .write(true)
+            .open("/dev/full")
+            .expect("/dev/full")
+    };
+    let spot = [
+        "spot",
+        FIG3,
+        "--direction",
+        "30,8",
+        "--distance-mm",
+        "1000",
+        "--rays",
+        "2000",
+        "--json",
+    ];
+    for args in [&["schema"][..], &["check", FIG3][..], &spot[..]] {
+        let out = Command::new(env!("CARGO_BIN_EXE_katoptra"))
+            .args(args)
+            .current_dir(root())
+            .stdout(full())
+            .output()
+            .expect("run katoptra");
+        let e = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: stderr: {e}");
+        assert!(!e.contains("panicked"), "{args:?}: stderr: {e}");
+        assert!(
+            e.contains("error: cannot write output: standard output: No space left on device"),
+            "{args:?}: stderr: {e}"
+        );
+    }
+    // An input error whose message cannot be written still exits with 2 (101 before).
+    let out = Command::new(env!("CARGO_BIN_EXE_katoptra"))
+        .args(["check", FIG3, "--set", "camera.stop.f_number=0.1"])
+        .current_dir(root())
+        .stderr(full())
+        .output()
+        .expect("run katoptra");
+    assert_eq!(out.status.code(), Some(2));
+}
+
 /// `bench --mesh-segments` beyond what memory holds is an input error, not an allocation
 /// failure.
 #[test]
