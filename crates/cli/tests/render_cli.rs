@@ -251,6 +251,27 @@ fn an_unusable_output_directory_is_named() {
     assert_eq!(std::fs::read(&file).unwrap(), b"x");
 }
 
+/// An output file's name taken by a directory fails the whole set: before the set was
+/// checked, `total.png` and `direct.png` were renamed into place before `ghost.png` failed.
+#[test]
+fn an_output_name_taken_by_a_directory_leaves_no_file_of_the_set() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("ghost.png")).unwrap();
+    let o = dir.path().to_str().unwrap();
+    let out = katoptra(&["render", FIG3, "-o", o, "--width", "16", "--spp", "1"]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("cannot write output:") && stderr.contains("ghost.png: is a directory"),
+        "{stderr}"
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left, ["ghost.png"], "files left: {left:?}");
+}
+
 /// Ctrl-C during a render (issue #4 item 3): exit code 130, and the output directory holds no
 /// image and no temporary file (results are encoded and written only at the end).
 #[cfg(unix)]
