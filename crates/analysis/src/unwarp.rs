@@ -37,6 +37,7 @@ pub use study::{
 use katoptra_optics::math::{azimuth, direction_from_az_el, elevation, wrap_angle};
 use katoptra_optics::world::World;
 use katoptra_optics::{MirrorShape, Ray, Rig, Sensor, Vec2, Vec3};
+use katoptra_scene::num;
 use katoptra_trace::path::{PathEnd, backward_path};
 use katoptra_trace::render::Cmj;
 use katoptra_trace::{PathClass, trace_footprint};
@@ -1045,12 +1046,16 @@ impl View {
             } => {
                 if !(a1 > a0 && a1 - a0 <= 360.0) {
                     out.push(format!(
-                        "azimuth range {a0}..{a1} deg must increase by at most 360 deg"
+                        "azimuth range {}..{} deg must increase by at most 360 deg",
+                        num(a0),
+                        num(a1)
                     ));
                 }
                 if !(e1 > e0 && e0 >= -90.0 && e1 <= 90.0) {
                     out.push(format!(
-                        "elevation range {e0}..{e1} deg must increase within -90..90 deg"
+                        "elevation range {}..{} deg must increase within -90..90 deg",
+                        num(e0),
+                        num(e1)
                     ));
                 }
             }
@@ -1061,12 +1066,15 @@ impl View {
             } => {
                 if !(elevation_deg > -90.0 && elevation_deg < 90.0) {
                     out.push(format!(
-                        "elevation {elevation_deg} deg must be within (-90, 90) (world up is the view's up)"
+                        "elevation {} deg must be within (-90, 90) (world up is the view's up)",
+                        num(elevation_deg)
                     ));
                 }
-                if !(horizontal_fov_deg > 0.0 && horizontal_fov_deg < 180.0) {
+                if !(MIN_FOV_DEG..180.0).contains(&horizontal_fov_deg) {
                     out.push(format!(
-                        "horizontal field of view {horizontal_fov_deg} deg must be within (0, 180)"
+                        "horizontal field of view {} deg must be within [{}, 180)",
+                        num(horizontal_fov_deg),
+                        num(MIN_FOV_DEG)
                     ));
                 }
             }
@@ -1074,6 +1082,11 @@ impl View {
         out
     }
 }
+
+/// The narrowest perspective view (deg). Its focal length `(W/2) / tan(FOV/2)` is then at most
+/// 9.4e11 px at the widest 16384 px view, and the squares of the ray directions stay finite;
+/// at 1e-152 deg they overflowed and every pixel came out black, blamed on the elevations.
+pub const MIN_FOV_DEG: f64 = 1e-6;
 
 /// Resamples an omni image into `view` through `model`: each output pixel centre's direction
 /// is mapped to an omni-image position and sampled bilinearly; black where the model is

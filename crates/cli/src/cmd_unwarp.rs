@@ -10,6 +10,7 @@ use katoptra_analysis::unwarp::{
 };
 use katoptra_output::image_out::encode_png;
 use katoptra_output::write_atomic;
+use katoptra_scene::num;
 use katoptra_trace::render::resampled_sensor;
 use std::path::{Path, PathBuf};
 
@@ -447,19 +448,51 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
         }
     };
     let view = make_view(model.elevation_range_deg());
-    let problems = view.problems();
+    // A panorama's elevations are the model's, from the scene, unless --elevation-range gave
+    // them: then the scene is named, not a flag that was not given.
+    let from_scene = |m: String| {
+        format!(
+            "--scene: {m} (no --elevation-range was given, so this is the {} model's range for the scene's rig{})",
+            model.key(),
+            if matches!(model, UnwarpModel::Paper(_)) {
+                ": the circle about camera.sensor.principal_point_px that fits on the sensor"
+            } else {
+                ""
+            }
+        )
+    };
+    let mut problems: Vec<String> = view
+        .problems()
+        .into_iter()
+        .map(|m| match (args.panorama, el_range) {
+            (false, _) => format!("--perspective: {m}"),
+            (true, Some(_)) => format!("--elevation-range: {m}"),
+            (true, None) => from_scene(m),
+        })
+        .collect();
+    // A panorama's derived height (the same degrees per pixel as across) within the limit.
+    if let View::Panorama {
+        azimuth_range_deg: [a0, a1],
+        elevation_range_deg: [e0, e1],
+        width_px,
+        ..
+    } = view
+        && height.is_none()
+    {
+        let derived = (e1 - e0) / ((a1 - a0) / f64::from(width_px));
+        if derived.is_nan() || derived.round() > MAX_VIEW_PX as f64 {
+            problems.push(format!(
+                "--height: not given, and at --width's {width_px} px over azimuths {}..{} deg the panorama of elevations {}..{} deg would be {} px tall; at most {MAX_VIEW_PX}: give --height",
+                num(a0),
+                num(a1),
+                num(e0),
+                num(e1),
+                num(derived.round())
+            ));
+        }
+    }
     if !problems.is_empty() {
-        let flag = if args.panorama {
-            "--elevation-range"
-        } else {
-            "--perspective"
-        };
-        return Err(Failure::Input(
-            problems
-                .into_iter()
-                .map(|m| format!("{flag}: {m}"))
-                .collect(),
-        ));
+        return Err(Failure::Input(problems));
     }
     let (image, covered_px) = unwarp_counted(&input.omni, &model, &view);
     let view_px = u64::from(view.width()) * u64::from(view.height());

@@ -7,6 +7,7 @@ use common::*;
 use std::path::Path;
 
 const DOTS: &str = "scenes/lin-bajcsy-2001-fig3-dots.json";
+const FIG3: &str = "scenes/lin-bajcsy-2001-fig3.json";
 
 /// A small render of the dot grid (96 x 62 px, 2 spp) into `dir`.
 fn render_small(dir: &Path) {
@@ -150,7 +151,7 @@ fn every_problem_at_once_and_nothing_written() {
     for needle in [
         "--model: paper: Eq. 2 is the cone's model",
         "elevation 90 deg must be within (-90, 90)",
-        "horizontal field of view 200 deg must be within (0, 180)",
+        "horizontal field of view 200 deg must be within [0.000001, 180)",
     ] {
         assert!(e.contains(needle), "{needle:?} in {e}");
     }
@@ -256,4 +257,88 @@ fn the_share_of_the_view_from_the_omni_image_is_reported() {
     );
     let black = image::open(&pano).unwrap().to_rgb8();
     assert!(black.pixels().all(|p| p.0 == [0, 0, 0]));
+}
+
+/// Views that the model cannot fill for a reason other than the flags given: a derived
+/// panorama height beyond the 16384 px limit (`--width 1` over 0.001 deg made a 1 x 16702 px
+/// image; over 1e-300 deg it asked for 3 GB and aborted), a model range emptied by the scene
+/// (blamed on an `--elevation-range` never given), and a field of view so narrow that the
+/// view's focal length squared overflows (every pixel black, blamed on the elevations).
+#[test]
+fn views_the_model_cannot_fill_are_refused_on_the_right_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("omni.png");
+    image::RgbImage::new(768, 493).save(&png).unwrap();
+    let out_png = dir.path().join("view.png");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "unwarp",
+            png.to_str().unwrap(),
+            "--scene",
+            FIG3,
+            "-o",
+            out_png.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        katoptra(&args)
+    };
+    // Eq. 2's range for Figure 3 is -0.101705..16.6 deg (16.701705 deg): at 0.001 deg per px
+    // that is 16701.7 px.
+    for (az, tall) in [("0,0.001", "16702 px tall"), ("0,1e-300", "e301 px tall")] {
+        let out = run(&[
+            "--panorama",
+            "--width",
+            "1",
+            &format!("--azimuth-range={az}"),
+        ]);
+        let e = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{e}");
+        assert!(e.contains("--height: not given") && e.contains(tall), "{e}");
+        assert!(!out_png.exists());
+    }
+    // At 0.00102 deg per px it is 16374 px, within the limit; and --height overrides it.
+    let out = run(&["--panorama", "--width", "1", "--azimuth-range=0,0.00102"]);
+    ok(&out);
+    assert_eq!(
+        png_size(&out_png),
+        (1, (16.701705f64 / 0.00102).round() as u32)
+    );
+    let out = run(&[
+        "--panorama",
+        "--width",
+        "1",
+        "--azimuth-range=0,0.001",
+        "--height",
+        "100",
+    ]);
+    ok(&out);
+    assert_eq!(png_size(&out_png), (1, 100));
+    std::fs::remove_file(&out_png).unwrap();
+    // A principal point off the sensor leaves Eq. 2 no circle: the scene is named.
+    let out = run(&[
+        "--panorama",
+        "--set",
+        "camera.sensor.principal_point_px=[-1,-1]",
+    ]);
+    let e = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains("--scene: elevation range 16.6..16.6 deg must increase"),
+        "{e}"
+    );
+    assert!(
+        e.contains("no --elevation-range was given") && !e.contains("  --elevation-range:"),
+        "{e}"
+    );
+    // The narrowest view is 1e-6 deg; below it the view is refused.
+    let out = run(&["--perspective=0,8,1e-152", "--width", "32"]);
+    let e = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(
+        e.contains(
+            "--perspective: horizontal field of view 1e-152 deg must be within [0.000001, 180)"
+        ),
+        "{e}"
+    );
+    assert!(!out_png.exists());
 }

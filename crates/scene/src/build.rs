@@ -22,7 +22,7 @@ use std::sync::Arc;
 
 /// A number for a message: integers as integers, others to 6 decimals without trailing
 /// zeros (`6`, `2.5`, `0.272727`).
-pub(crate) fn num(x: f64) -> String {
+pub fn num(x: f64) -> String {
     if !x.is_finite() {
         return format!("{x}");
     }

@@ -23,6 +23,7 @@ mod parse;
 mod schema;
 pub mod spec;
 
+pub use build::num;
 pub use dicts::{fuzz_dictionaries, fuzz_override_seeds};
 pub use docs::{scene_format_markdown, write_scene_format_doc};
 pub use error::{SceneError, SceneErrors};
