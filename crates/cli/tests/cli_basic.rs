@@ -238,6 +238,49 @@ fn an_elevation_beyond_a_pole_is_refused() {
     assert_eq!(pole.status.code(), Some(0));
 }
 
+/// A mirror shifted beyond the 1e12 mm traced range is a scene error on the shift: at 1e155
+/// mm the squares in the cone's intersection overflowed and every ray was "blocked by the
+/// mirror". At the limit the cone is far from every ray of the pixel: all are unreflected.
+#[test]
+fn a_mirror_shifted_beyond_the_traced_range_is_refused() {
+    let out = katoptra(&[
+        "footprint",
+        FIG3,
+        "--pixel",
+        "600,246",
+        "--rays",
+        "300",
+        "--set",
+        "mirror.pose.decentre_x_mm=1e155",
+        "--set",
+        "mirror.pose.axial_offset_mm=-1.1e12",
+    ]);
+    let e = refused(
+        &out,
+        "mirror.pose.decentre_x_mm: must be in [-1e12, 1e12], got 1e155",
+    );
+    assert!(
+        e.contains("mirror.pose.axial_offset_mm: must be in [-1e12, 1e12], got -1.1e12"),
+        "{e}"
+    );
+    let out = katoptra(&[
+        "footprint",
+        FIG3,
+        "--pixel",
+        "600,246",
+        "--rays",
+        "300",
+        "--json",
+        "--set",
+        "mirror.pose.decentre_x_mm=1e12",
+        "--set",
+        "mirror.pose.axial_offset_mm=1e12",
+    ]);
+    let v = json(&out);
+    assert_eq!(v["classes"]["unreflected"]["rays"], 300, "{v}");
+    assert_eq!(v["blocked_by"]["mirror"], 0, "{v}");
+}
+
 /// A world point farther than the 1e12 mm from which a spot is traced (docs/physics.md,
 /// "Forward sampling", "Range") is refused by `spot` and `compare` and by a sweep's
 /// distance flag and axis, and noted per point when a sweep's coordinates put it there; the

@@ -186,19 +186,30 @@ fn short_json(v: &Value) -> String {
 
 /// A number as a person writes it: integers without a fraction, `0.3`, `1e300`.
 pub(crate) fn fmt_number(n: &serde_json::Number) -> String {
+    // A whole number that `f64` holds exactly is shown as `fmt_f64` shows it (`1e12`).
+    let whole = |digits: String, x: f64| {
+        let e = fmt_f64(x);
+        if e.contains('e') && format!("{x}") == digits {
+            e
+        } else {
+            digits
+        }
+    };
     if let Some(i) = n.as_i64() {
-        return i.to_string();
+        return whole(i.to_string(), i as f64);
     }
     if let Some(u) = n.as_u64() {
-        return u.to_string();
+        return whole(u.to_string(), u as f64);
     }
     fmt_f64(n.as_f64().unwrap_or(f64::NAN))
 }
 
-/// `f64` display without Rust's 300-digit expansions.
+/// `f64` display without Rust's 300-digit expansions; from 1e9 on, the shorter of the two
+/// forms (`1e12`, not `1000000000000`; `1234567890`).
 pub(crate) fn fmt_f64(x: f64) -> String {
     let a = x.abs();
-    if x != 0.0 && a.is_finite() && !(1e-6..1e15).contains(&a) {
+    let outside = x != 0.0 && a.is_finite() && !(1e-6..1e15).contains(&a);
+    if outside || (a >= 1e9 && format!("{x:e}").len() < format!("{x}").len()) {
         format!("{x:e}")
     } else {
         format!("{x}")

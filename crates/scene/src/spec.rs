@@ -407,18 +407,23 @@ impl Default for MeshSpec {
 
 /// The mirror pose: `system_from_mirror = Translation(decentre_x, decentre_y,
 /// axial_offset) * RotY(tilt_y) * RotX(tilt_x)`, a rotation about the mirror's viewpoint
-/// followed by a shift.
+/// followed by a shift. The shifts are limited to 1e12 mm, the farthest world point that is
+/// traced (`katoptra_trace::MAX_POINT_DISTANCE_MM`, docs/physics.md "Range"): a cone shifted
+/// 1e155 mm blocked every ray, the squares in its intersection overflowing.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
 #[serde(deny_unknown_fields)]
 pub struct PoseSpec {
     /// Shift of the mirror along system x (mm).
     #[serde(default)]
+    #[schemars(range(min = -1e12, max = 1e12))]
     pub decentre_x_mm: f64,
     /// Shift of the mirror along system y (mm).
     #[serde(default)]
+    #[schemars(range(min = -1e12, max = 1e12))]
     pub decentre_y_mm: f64,
     /// Shift of the mirror along the axis (mm, + away from the camera).
     #[serde(default)]
+    #[schemars(range(min = -1e12, max = 1e12))]
     pub axial_offset_mm: f64,
     /// Rotation about the x axis through the viewpoint (deg).
     #[serde(default)]
