@@ -1017,14 +1017,14 @@ impl Sweep {
         self.seed.unwrap_or(self.base_run.seed)
     }
 
+    /// The metrics' names, in column order.
+    pub fn metric_names(&self) -> Vec<String> {
+        self.metrics.iter().map(|m| m.name.clone()).collect()
+    }
+
     /// The columns: `index`, `seed`, the varied paths, the metrics, `error`, `notes`.
     pub fn columns(&self) -> Vec<String> {
-        let mut c = vec!["index".to_string(), "seed".to_string()];
-        c.extend(self.grid.axes.iter().map(|a| a.path.clone()));
-        c.extend(self.metrics.iter().map(|m| m.name.clone()));
-        c.push("error".into());
-        c.push("notes".into());
-        c
+        columns(&self.grid, &self.metric_names())
     }
 
     fn probe_at(&self, values: &[&AxisValue], rays: u64) -> Probe {
@@ -1138,19 +1138,6 @@ impl Sweep {
     /// Everything that identifies the sweep (no shard, output or thread count): the JSON
     /// file's `sweep` object; the CSV's comment lines say the same in short.
     pub fn header(&self) -> Value {
-        let axes: Vec<Value> = self
-            .grid
-            .axes
-            .iter()
-            .map(|a| {
-                json!({
-                    "path": a.path,
-                    "spec": a.spec,
-                    "kind": match a.target { AxisTarget::Scene => "scene", AxisTarget::Probe(_) => "probe" },
-                    "values": a.values.iter().map(AxisValue::to_json).collect::<Vec<_>>(),
-                })
-            })
-            .collect();
         let metrics: Vec<Value> = self
             .metrics
             .iter()
@@ -1191,11 +1178,7 @@ impl Sweep {
             "point_seeds": "seed column = splitmix64(splitmix64(seed) ^ index) (docs/sweeps.md#seeds)",
             "rays": self.base_rays(),
             "rays_source": if self.rays.is_some() { "--rays" } else { "the scene's run.rays" },
-            "grid": {
-                "points": self.points(),
-                "order": "row-major: the first --vary varies slowest, the last fastest",
-                "axes": axes,
-            },
+            "grid": grid_json(&self.grid),
             "metrics": metrics,
             "probe": {
                 "point": if uses(Family::Spot) { point } else { Value::Null },
@@ -1210,17 +1193,6 @@ impl Sweep {
     /// The CSV comment lines (without `# ` and without the shard line).
     pub fn csv_header_lines(&self) -> Vec<String> {
         let h = self.header();
-        let grid = if self.grid.axes.is_empty() {
-            "no --vary: one point, the scene as given".to_string()
-        } else {
-            let axes: Vec<String> = self
-                .grid
-                .axes
-                .iter()
-                .map(|a| format!("{}={} ({} values)", a.path, a.spec, a.values.len()))
-                .collect();
-            format!("{}; the first --vary varies slowest", axes.join(" x "))
-        };
         let s = |k: &str| h[k].as_str().unwrap_or_default().to_string();
         vec![
             format!("{FORMAT} (docs/sweeps.md)"),
@@ -1235,54 +1207,18 @@ impl Sweep {
             ),
             format!("rays: {} (from {})", self.base_rays(), s("rays_source")),
             format!("points: {}", self.points()),
-            format!("grid: {}", one_line(&grid)),
+            format!("grid: {}", grid_line(&self.grid)),
         ]
     }
 
     /// One row as a CSV line (without the newline).
     pub fn csv_row(&self, row: &Row) -> String {
-        let mut cells = vec![row.index.to_string(), row.seed.to_string()];
-        for v in self.grid.values(row.index) {
-            cells.push(csv_field(&v.text()));
-        }
-        for v in &row.values {
-            cells.push(v.map(format_number).unwrap_or_default());
-        }
-        cells.push(row.error.as_deref().map(csv_field).unwrap_or_default());
-        cells.push(csv_field(&row.notes.join("; ")));
-        cells.join(",")
+        csv_row(&self.grid, row)
     }
 
     /// One row as compact JSON.
     pub fn json_row(&self, row: &Row) -> String {
-        let mut m = Map::new();
-        m.insert("index".into(), json!(row.index));
-        m.insert("seed".into(), json!(row.seed));
-        for (a, v) in self.grid.axes.iter().zip(self.grid.values(row.index)) {
-            m.insert(a.path.clone(), v.to_json());
-        }
-        for (metric, v) in self.metrics.iter().zip(&row.values) {
-            m.insert(
-                metric.name.clone(),
-                match v {
-                    Some(x) if x.is_finite() => json!(x),
-                    _ => Value::Null,
-                },
-            );
-        }
-        m.insert(
-            "error".into(),
-            row.error.as_ref().map_or(Value::Null, |e| json!(e)),
-        );
-        m.insert(
-            "notes".into(),
-            if row.notes.is_empty() {
-                Value::Null
-            } else {
-                json!(row.notes.join("; "))
-            },
-        );
-        Value::Object(m).to_string()
+        json_row(&self.grid, &self.metric_names(), row)
     }
 
     /// The whole output file for `rows` (all of them, or one shard's).
@@ -1293,12 +1229,7 @@ impl Sweep {
                 render_csv(
                     &self.csv_header_lines(),
                     shard,
-                    &self
-                        .columns()
-                        .iter()
-                        .map(|c| csv_field(c))
-                        .collect::<Vec<_>>()
-                        .join(","),
+                    &csv_column_line(&self.columns()),
                     &lines,
                 )
             }
@@ -1308,6 +1239,111 @@ impl Sweep {
             }
         }
     }
+}
+
+/// The columns of a sweep with this grid and these metrics: `index`, `seed`, the varied
+/// paths, the metrics, `error`, `notes`.
+fn columns(grid: &Grid, metrics: &[String]) -> Vec<String> {
+    let mut c = vec!["index".to_string(), "seed".to_string()];
+    c.extend(grid.axes.iter().map(|a| a.path.clone()));
+    c.extend(metrics.iter().cloned());
+    c.push("error".into());
+    c.push("notes".into());
+    c
+}
+
+/// The CSV column line.
+fn csv_column_line(columns: &[String]) -> String {
+    columns
+        .iter()
+        .map(|c| csv_field(c))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// The JSON header's `grid` object.
+fn grid_json(grid: &Grid) -> Value {
+    let axes: Vec<Value> = grid
+        .axes
+        .iter()
+        .map(|a| {
+            json!({
+                "path": a.path,
+                "spec": a.spec,
+                "kind": match a.target { AxisTarget::Scene => "scene", AxisTarget::Probe(_) => "probe" },
+                "values": a.values.iter().map(AxisValue::to_json).collect::<Vec<_>>(),
+            })
+        })
+        .collect();
+    json!({
+        "points": grid.points(),
+        "order": "row-major: the first --vary varies slowest, the last fastest",
+        "axes": axes,
+    })
+}
+
+const GRID_LINE_NO_AXES: &str = "no --vary: one point, the scene as given";
+const GRID_LINE_END: &str = "; the first --vary varies slowest";
+
+/// The CSV header's `grid:` line (after `grid: `).
+fn grid_line(grid: &Grid) -> String {
+    if grid.axes.is_empty() {
+        GRID_LINE_NO_AXES.to_string()
+    } else {
+        let axes: Vec<String> = grid
+            .axes
+            .iter()
+            .map(|a| format!("{}={} ({} values)", a.path, a.spec, a.values.len()))
+            .collect();
+        one_line(&format!("{}{GRID_LINE_END}", axes.join(" x ")))
+    }
+}
+
+/// One row as a CSV line (without the newline); the axis cells are the grid's values at the
+/// row's index.
+fn csv_row(grid: &Grid, row: &Row) -> String {
+    let mut cells = vec![row.index.to_string(), row.seed.to_string()];
+    for v in grid.values(row.index) {
+        cells.push(csv_field(&v.text()));
+    }
+    for v in &row.values {
+        cells.push(v.map(format_number).unwrap_or_default());
+    }
+    cells.push(row.error.as_deref().map(csv_field).unwrap_or_default());
+    cells.push(csv_field(&row.notes.join("; ")));
+    cells.join(",")
+}
+
+/// One row as compact JSON; the axis values are the grid's at the row's index.
+fn json_row(grid: &Grid, metrics: &[String], row: &Row) -> String {
+    let mut m = Map::new();
+    m.insert("index".into(), json!(row.index));
+    m.insert("seed".into(), json!(row.seed));
+    for (a, v) in grid.axes.iter().zip(grid.values(row.index)) {
+        m.insert(a.path.clone(), v.to_json());
+    }
+    for (name, v) in metrics.iter().zip(&row.values) {
+        m.insert(
+            name.clone(),
+            match v {
+                Some(x) if x.is_finite() => json!(x),
+                _ => Value::Null,
+            },
+        );
+    }
+    m.insert(
+        "error".into(),
+        row.error.as_ref().map_or(Value::Null, |e| json!(e)),
+    );
+    m.insert(
+        "notes".into(),
+        if row.notes.is_empty() {
+            Value::Null
+        } else {
+            json!(row.notes.join("; "))
+        },
+    );
+    Value::Object(m).to_string()
 }
 
 /// The `sweep` object as embedded in the JSON file: pretty-printed, indented by two spaces.
@@ -1418,103 +1454,603 @@ struct RawFile<'a> {
     rows: Vec<&'a RawValue>,
 }
 
-#[derive(Deserialize)]
-struct RowIndex {
-    index: usize,
+/// Most problems listed for one file; the others are counted.
+const MAX_FILE_PROBLEMS: usize = 20;
+
+/// The grid of `PATH=SPEC` axes, each parsed again as `--vary` parses it. `points` is what
+/// the header says: parsing stops at the first axis that takes the grid beyond it, so that a
+/// header cannot make this build more axis values than its own point count allows.
+fn grid_of_specs(specs: &[String], points: u64) -> Result<Grid, String> {
+    let mut axes = Vec::with_capacity(specs.len());
+    let mut product: u64 = 1;
+    for spec in specs {
+        let axis = parse_vary(spec)?;
+        product = product.saturating_mul(axis.values.len() as u64);
+        if product > points {
+            return Err(format!(
+                "{}: the axes up to it make {product} points, more than the header's {points}",
+                axis.path
+            ));
+        }
+        axes.push(axis);
+    }
+    Grid::new(axes)
 }
 
-/// Reads a sweep file written by `katoptra sweep` (CSV or JSON).
-pub fn parse_sweep_file(text: &str) -> Result<SweepFile, String> {
-    match detect_format(text) {
-        Some(OutputFormat::Csv) => {
-            let mut header = Vec::new();
-            let mut shard = None;
-            let mut shard_seen = false;
-            let mut points = None;
-            let mut lines = text.lines();
-            let mut columns = None;
-            for line in lines.by_ref() {
-                let Some(rest) = line.strip_prefix("# ") else {
-                    columns = Some(line.to_string());
-                    break;
-                };
-                if let Some(s) = rest.strip_prefix("shard: ") {
-                    shard = parse_shard_line(s)?;
-                    shard_seen = true;
-                    continue;
-                }
-                if let Some(p) = rest.strip_prefix("points: ") {
-                    points = p.trim().parse::<usize>().ok();
-                }
-                header.push(rest.to_string());
-            }
-            if header.first().is_none_or(|h| !h.starts_with(FORMAT)) {
+/// The grid that a CSV header's `grid:` line (after `grid: `) describes, of the header's
+/// `points` points. It must be the line that [`grid_line`] writes for that grid.
+fn parse_grid_line(text: &str, points: u64) -> Result<Grid, String> {
+    let mut specs = Vec::new();
+    let mut product: u64 = 1;
+    if text != GRID_LINE_NO_AXES {
+        let body = text
+            .strip_suffix(GRID_LINE_END)
+            .ok_or_else(|| format!("the '# grid:' line does not end in {GRID_LINE_END:?}"))?;
+        for part in body.split(" values) x ") {
+            let part = part.strip_suffix(" values)").unwrap_or(part);
+            let Some((vary, Ok(n))) = part
+                .rsplit_once(" (")
+                .map(|(vary, n)| (vary, n.parse::<u64>()))
+            else {
                 return Err(format!(
-                    "not a {FORMAT} CSV file (no '# {FORMAT}' first line)"
+                    "the '# grid:' line: {part:?} is not PATH=SPEC (N values)"
+                ));
+            };
+            product = product.saturating_mul(n);
+            specs.push(vary.to_string());
+        }
+    }
+    // Checked before any axis is parsed (a range's values are made).
+    if product != points {
+        return Err(format!(
+            "the '# points:' line says {points}, but the '# grid:' line's axes make {} points",
+            if product == u64::MAX {
+                "too many".to_string()
+            } else {
+                product.to_string()
+            }
+        ));
+    }
+    let grid = grid_of_specs(&specs, points).map_err(|e| format!("the '# grid:' line: {e}"))?;
+    let again = grid_line(&grid);
+    if again != text {
+        return Err(format!(
+            "the '# grid:' line is not what katoptra sweep writes for its axes ({again:?})"
+        ));
+    }
+    Ok(grid)
+}
+
+/// The cells of one CSV line (RFC 4180).
+fn csv_cells(line: &str) -> Result<Vec<String>, String> {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(line.as_bytes());
+    let mut record = csv::StringRecord::new();
+    match reader.read_record(&mut record) {
+        Ok(_) => Ok(record.iter().map(str::to_string).collect()),
+        Err(e) => Err(format!("not a CSV line: {e}")),
+    }
+}
+
+/// A line without its `\n` (or `\r\n`), as [`str::lines`] gives it.
+fn strip_newline(line: &str) -> &str {
+    match line.strip_suffix('\n') {
+        Some(l) => l.strip_suffix('\r').unwrap_or(l),
+        None => line,
+    }
+}
+
+/// What a sweep file's header says its rows are: enough to write each row again as
+/// `katoptra sweep` writes it ([`csv_row`], [`json_row`]), and so to refuse a row that the
+/// sweep could not have written.
+struct Layout {
+    grid: Grid,
+    metrics: Vec<String>,
+    columns: Vec<String>,
+    /// The sweep's seed: `--seed`, else the scene's `run.seed`.
+    seed: u64,
+    /// No `--seed`, and an axis varies `run` or `run.seed`: the seed of a point whose scene
+    /// loads is derived from that scene's `run.seed`, which the header does not give.
+    seed_varies: bool,
+}
+
+impl Layout {
+    fn new(grid: Grid, metrics: Vec<String>, seed: u64, seed_from_flag: bool) -> Layout {
+        let seed_varies = !seed_from_flag
+            && grid
+                .axes
+                .iter()
+                .any(|a| a.path == "run" || a.path == "run.seed");
+        Layout {
+            columns: columns(&grid, &metrics),
+            grid,
+            metrics,
+            seed,
+            seed_varies,
+        }
+    }
+
+    /// The axes' columns: `2..2 + axes`.
+    fn is_axis_column(&self, k: usize) -> bool {
+        (2..2 + self.grid.axes.len()).contains(&k)
+    }
+
+    /// Problems with a row's seed and error, as read back: the seed is
+    /// [`point_seed`]`(seed, index)` (as [`Sweep::run_point`] derives it), and an error row has
+    /// neither metric values nor notes.
+    fn check_row(&self, row: &Row) -> Vec<String> {
+        let mut problems = Vec::new();
+        if row.error.is_none() && self.seed_varies {
+            // The seed comes from the point's own scene.
+        } else {
+            let want = point_seed(self.seed, row.index as u64);
+            if row.seed != want {
+                problems.push(format!(
+                    "seed is {}, but grid point {}'s seed is {want} (derived from the sweep's seed {} and the index: docs/sweeps.md#seeds)",
+                    row.seed, row.index, self.seed
                 ));
             }
-            let points = points.ok_or("no '# points:' line")?;
-            if !shard_seen {
-                return Err("no '# shard:' line".into());
-            }
-            let columns = columns.ok_or("no column line")?;
-            if !columns.starts_with("index,") {
-                return Err("the column line does not start with index".into());
-            }
-            let mut rows = Vec::new();
-            for (k, line) in lines.enumerate() {
-                if line.is_empty() {
-                    continue;
+        }
+        if row.error.is_some() {
+            for (name, v) in self.metrics.iter().zip(&row.values) {
+                if v.is_some() {
+                    problems.push(format!(
+                        "{name} has a value in an error row (whose metrics are all empty)"
+                    ));
                 }
-                let index = line
-                    .split(',')
-                    .next()
-                    .and_then(|i| i.parse::<usize>().ok())
-                    .ok_or_else(|| format!("row {}: no index in the first column", k + 1))?;
-                rows.push((index, line.to_string()));
             }
-            Ok(SweepFile {
-                format: OutputFormat::Csv,
-                header,
-                columns,
-                points,
-                shard,
-                rows,
-            })
+            if !row.notes.is_empty() {
+                problems.push("notes in an error row (which has none)".to_string());
+            }
         }
-        Some(OutputFormat::Json) => {
-            let raw: RawFile =
-                serde_json::from_str(text).map_err(|e| format!("invalid sweep JSON: {e}"))?;
-            if raw.format != FORMAT {
-                return Err(format!("format {:?}, expected {FORMAT:?}", raw.format));
-            }
-            let sweep: Value = serde_json::from_str(raw.sweep.get()).map_err(|e| e.to_string())?;
-            let points = sweep
-                .pointer("/grid/points")
-                .and_then(Value::as_u64)
-                .ok_or("no sweep.grid.points")? as usize;
-            if let Some(s) = raw.shard
-                && (s.count == 0 || s.index >= s.count)
-            {
-                return Err(format!("malformed shard {}/{}", s.index, s.count));
-            }
-            let mut rows = Vec::with_capacity(raw.rows.len());
-            for (k, r) in raw.rows.iter().enumerate() {
-                let i: RowIndex = serde_json::from_str(r.get())
-                    .map_err(|e| format!("rows[{k}]: no index ({e})"))?;
-                rows.push((i.index, r.get().to_string()));
-            }
-            Ok(SweepFile {
-                format: OutputFormat::Json,
-                header: vec![raw.sweep.get().to_string()],
-                columns: String::new(),
-                points,
-                shard: raw.shard,
-                rows,
-            })
-        }
-        None => Err(format!("not a {FORMAT} file (neither CSV nor JSON)")),
+        problems
     }
+
+    /// Checks one CSV row line (without its newline); the row, or what is wrong with it.
+    fn csv_row(&self, line: &str, points: usize) -> Result<(usize, String), Vec<String>> {
+        let cells = csv_cells(line).map_err(|e| vec![e])?;
+        if cells.len() != self.columns.len() {
+            return Err(vec![format!(
+                "{} cells, but the sweep writes {} ({})",
+                cells.len(),
+                self.columns.len(),
+                self.columns.join(",")
+            )]);
+        }
+        let mut problems = Vec::new();
+        let index = cells[0]
+            .parse::<usize>()
+            .map_err(|_| vec![format!("index is {:?}, not a grid point's index", cells[0])])?;
+        if index >= points {
+            return Err(vec![format!(
+                "index {index}, but the sweep has {points} points"
+            )]);
+        }
+        let seed = cells[1].parse::<u64>().unwrap_or_else(|_| {
+            problems.push(format!("seed is {:?}, not a 64-bit seed", cells[1]));
+            0
+        });
+        let first = 2 + self.grid.axes.len();
+        let mut values = Vec::with_capacity(self.metrics.len());
+        for (name, cell) in self.metrics.iter().zip(&cells[first..]) {
+            values.push(if cell.is_empty() {
+                None
+            } else {
+                match cell.parse::<f64>() {
+                    Ok(x) if x.is_finite() => Some(x),
+                    _ => {
+                        problems.push(format!(
+                            "{name} is {cell:?}: a metric is a finite number, or empty where it is undefined"
+                        ));
+                        None
+                    }
+                }
+            });
+        }
+        if !problems.is_empty() {
+            return Err(problems);
+        }
+        let (error, notes) = (&cells[cells.len() - 2], &cells[cells.len() - 1]);
+        let row = Row {
+            index,
+            seed,
+            values,
+            error: (!error.is_empty()).then(|| error.clone()),
+            notes: if notes.is_empty() {
+                Vec::new()
+            } else {
+                vec![notes.clone()]
+            },
+        };
+        problems.extend(self.check_row(&row));
+        let again = csv_row(&self.grid, &row);
+        if again != line {
+            let want = csv_cells(&again).unwrap_or_default();
+            let before = problems.len();
+            for (k, (got, want)) in cells.iter().zip(&want).enumerate() {
+                if got != want && k != 1 {
+                    problems.push(if self.is_axis_column(k) {
+                        format!(
+                            "{} is {got:?}, but grid point {index} has {want:?}",
+                            self.columns[k]
+                        )
+                    } else {
+                        format!(
+                            "{} is {got:?}, but katoptra sweep writes it {want:?}",
+                            self.columns[k]
+                        )
+                    });
+                }
+            }
+            if problems.len() == before {
+                problems.push(format!(
+                    "not quoted as katoptra sweep writes the row ({again:?})"
+                ));
+            }
+        }
+        if problems.is_empty() {
+            Ok((index, line.to_string()))
+        } else {
+            Err(problems)
+        }
+    }
+
+    /// Checks one JSON row (its text in the file); the row, or what is wrong with it. The
+    /// cells are read from their text: serde_json's default float parsing can miss the
+    /// nearest double by an ulp, and a metric must read back as exactly the number written.
+    fn json_row(&self, text: &str, points: usize) -> Result<(usize, String), Vec<String>> {
+        let m: BTreeMap<String, &RawValue> =
+            serde_json::from_str(text).map_err(|e| vec![format!("not a row: {e}")])?;
+        let mut problems = Vec::new();
+        for c in &self.columns {
+            if !m.contains_key(c) {
+                problems.push(format!("no {c:?} key"));
+            }
+        }
+        for k in m.keys() {
+            if !self.columns.contains(k) {
+                problems.push(format!("{k:?}: not a column of the sweep"));
+            }
+        }
+        if !problems.is_empty() {
+            return Err(problems);
+        }
+        let cell = |key: &str| m.get(key).map_or("", |r| r.get());
+        let index = cell("index").parse::<usize>().map_err(|_| {
+            vec![format!(
+                "index is {}, not a grid point's index",
+                cell("index")
+            )]
+        })?;
+        if index >= points {
+            return Err(vec![format!(
+                "index {index}, but the sweep has {points} points"
+            )]);
+        }
+        let seed = cell("seed").parse::<u64>().unwrap_or_else(|_| {
+            problems.push(format!("seed is {}, not a 64-bit seed", cell("seed")));
+            0
+        });
+        let mut values = Vec::with_capacity(self.metrics.len());
+        for name in &self.metrics {
+            values.push(match cell(name) {
+                "null" => None,
+                v => match v.parse::<f64>() {
+                    Ok(x) if x.is_finite() => Some(x),
+                    _ => {
+                        problems.push(format!(
+                            "{name} is {v}: a metric is a finite number, or null where it is undefined"
+                        ));
+                        None
+                    }
+                },
+            });
+        }
+        let mut message = |key: &str| match serde_json::from_str::<Value>(cell(key)) {
+            Ok(Value::Null) => None,
+            Ok(Value::String(s)) if !s.is_empty() => Some(s),
+            _ => {
+                problems.push(format!("{key} is {}, not null or a message", cell(key)));
+                None
+            }
+        };
+        let error = message("error");
+        let notes = message("notes").into_iter().collect();
+        if !problems.is_empty() {
+            return Err(problems);
+        }
+        let row = Row {
+            index,
+            seed,
+            values,
+            error,
+            notes,
+        };
+        problems.extend(self.check_row(&row));
+        let again = json_row(&self.grid, &self.metrics, &row);
+        if again != text {
+            let want: BTreeMap<String, &RawValue> =
+                serde_json::from_str(&again).unwrap_or_default();
+            let before = problems.len();
+            for (k, c) in self.columns.iter().enumerate() {
+                let want = want.get(c).map_or("", |r| r.get());
+                let got = cell(c);
+                if k != 1 && got != want {
+                    problems.push(if self.is_axis_column(k) {
+                        format!("{c} is {got}, but grid point {index} has {want}")
+                    } else {
+                        format!("{c} is {got}, but katoptra sweep writes {want}")
+                    });
+                }
+            }
+            if problems.len() == before {
+                problems.push(format!(
+                    "not written as katoptra sweep writes the row ({again})"
+                ));
+            }
+        }
+        if problems.is_empty() {
+            Ok((index, text.to_string()))
+        } else {
+            Err(problems)
+        }
+    }
+}
+
+/// Caps the problems of one file at [`MAX_FILE_PROBLEMS`], counting the others.
+fn capped(mut problems: Vec<String>) -> Vec<String> {
+    if problems.len() > MAX_FILE_PROBLEMS {
+        let more = problems.len() - MAX_FILE_PROBLEMS;
+        problems.truncate(MAX_FILE_PROBLEMS);
+        problems.push(format!("... and {more} more problems"));
+    }
+    problems
+}
+
+/// Reads a sweep file written by `katoptra sweep` (CSV or JSON), and checks it against its
+/// own header: the header's point count is its grid's, and every row is one that the sweep
+/// writes for that header: the columns, the seed and axis values of its index, finite
+/// metrics, each cell as the sweep writes it, and a newline at the end. Every problem is
+/// returned (at most [`MAX_FILE_PROBLEMS`] listed), each naming its line or JSON path.
+pub fn parse_sweep_file(text: &str) -> Result<SweepFile, Vec<String>> {
+    match detect_format(text) {
+        Some(OutputFormat::Csv) => parse_csv_file(text).map_err(capped),
+        Some(OutputFormat::Json) => parse_json_file(text).map_err(capped),
+        None => Err(vec![format!("not a {FORMAT} file (neither CSV nor JSON)")]),
+    }
+}
+
+fn parse_csv_file(text: &str) -> Result<SweepFile, Vec<String>> {
+    let mut header = Vec::new();
+    let mut shard = None;
+    let mut shard_seen = false;
+    let mut lines = text
+        .split_inclusive('\n')
+        .enumerate()
+        .map(|(k, l)| (k + 1, l));
+    let mut column_line = None;
+    for (n, raw) in lines.by_ref() {
+        let line = strip_newline(raw);
+        let Some(rest) = line.strip_prefix("# ") else {
+            column_line = Some((n, raw));
+            break;
+        };
+        if let Some(s) = rest.strip_prefix("shard: ") {
+            shard = parse_shard_line(s).map_err(|e| vec![e])?;
+            shard_seen = true;
+            continue;
+        }
+        header.push(rest.to_string());
+    }
+    if header.first().is_none_or(|h| !h.starts_with(FORMAT)) {
+        return Err(vec![format!(
+            "not a {FORMAT} CSV file (no '# {FORMAT}' first line)"
+        )]);
+    }
+    let entry = |key: &str| header.iter().find_map(|h| h.strip_prefix(key));
+    let mut problems = Vec::new();
+    let points = match entry("points: ") {
+        None => {
+            problems.push("no '# points:' line".to_string());
+            None
+        }
+        Some(p) => match p.parse::<u64>() {
+            Ok(p) => Some(p),
+            Err(_) => {
+                problems.push(format!(
+                    "the '# points:' line: {p:?} is not a number of points"
+                ));
+                None
+            }
+        },
+    };
+    let seed = entry("seed: ").and_then(|s| {
+        let (seed, rest) = s.split_once(" (from ")?;
+        let (source, _) = rest.split_once(';')?;
+        Some((seed.parse::<u64>().ok()?, source == "--seed"))
+    });
+    if seed.is_none() {
+        problems
+            .push("no '# seed: S (from ...; ...)' line as katoptra sweep writes it".to_string());
+    }
+    let grid = match (entry("grid: "), points) {
+        (None, _) => {
+            problems.push("no '# grid:' line".to_string());
+            None
+        }
+        (Some(_), None) => None,
+        (Some(g), Some(p)) => parse_grid_line(g, p).map_err(|e| problems.push(e)).ok(),
+    };
+    if !shard_seen {
+        problems.push("no '# shard:' line".into());
+    }
+    let Some((column_n, column_raw)) = column_line else {
+        problems.push("no column line".into());
+        return Err(problems);
+    };
+    let column_text = strip_newline(column_raw);
+    // parse_grid_line has checked the grid against the '# points:' line.
+    let (Some(grid), Some((seed, seed_from_flag)), true) = (grid, seed, problems.is_empty()) else {
+        return Err(problems);
+    };
+    // The metrics are the columns between the axes and `error, notes`.
+    let names = csv_cells(column_text).unwrap_or_default();
+    let first = 2 + grid.axes.len();
+    let metrics = names
+        .get(first..names.len().saturating_sub(2))
+        .unwrap_or_default()
+        .to_vec();
+    let layout = Layout::new(grid, metrics, seed, seed_from_flag);
+    if csv_column_line(&layout.columns) != column_text || layout.metrics.is_empty() {
+        return Err(vec![format!(
+            "line {column_n}: the column line is not index, seed, the '# grid:' line's axes, the metrics, error, notes"
+        )]);
+    }
+    let points = layout.grid.points();
+    let mut rows = Vec::new();
+    if !column_raw.ends_with('\n') {
+        problems.push(format!(
+            "line {column_n}: the file ends in the column line, without its newline: truncated"
+        ));
+    }
+    for (n, raw) in lines {
+        let line = strip_newline(raw);
+        if line.is_empty() {
+            continue;
+        }
+        if !raw.ends_with('\n') {
+            problems.push(format!(
+                "line {n}: the file ends in this row, without its newline: truncated (katoptra sweep ends every row with one)"
+            ));
+            continue;
+        }
+        match layout.csv_row(line, points) {
+            Ok(row) => rows.push(row),
+            Err(e) => {
+                let at = match line.split(',').next() {
+                    Some(i) if i.parse::<usize>().is_ok() => format!("line {n} (index {i})"),
+                    _ => format!("line {n}"),
+                };
+                problems.extend(e.into_iter().map(|e| format!("{at}: {e}")));
+            }
+        }
+    }
+    if !problems.is_empty() {
+        return Err(problems);
+    }
+    Ok(SweepFile {
+        format: OutputFormat::Csv,
+        header,
+        columns: column_text.to_string(),
+        points,
+        shard,
+        rows,
+    })
+}
+
+fn parse_json_file(text: &str) -> Result<SweepFile, Vec<String>> {
+    let raw: RawFile =
+        serde_json::from_str(text).map_err(|e| vec![format!("invalid sweep JSON: {e}")])?;
+    if raw.format != FORMAT {
+        return Err(vec![format!(
+            "format {:?}, expected {FORMAT:?}",
+            raw.format
+        )]);
+    }
+    let sweep: Value = serde_json::from_str(raw.sweep.get()).map_err(|e| vec![e.to_string()])?;
+    if let Some(s) = raw.shard
+        && (s.count == 0 || s.index >= s.count)
+    {
+        return Err(vec![format!("malformed shard {}/{}", s.index, s.count)]);
+    }
+    let mut problems = Vec::new();
+    let points = sweep.pointer("/grid/points").and_then(Value::as_u64);
+    if points.is_none() {
+        problems.push("sweep.grid.points: missing, or not a number of points".to_string());
+    }
+    let axes = sweep.pointer("/grid/axes").and_then(Value::as_array);
+    let mut specs = Vec::new();
+    match axes {
+        None => problems.push("sweep.grid.axes: missing, or not an array".to_string()),
+        Some(axes) => {
+            for (k, a) in axes.iter().enumerate() {
+                match (
+                    a.get("path").and_then(Value::as_str),
+                    a.get("spec").and_then(Value::as_str),
+                ) {
+                    (Some(p), Some(s)) => specs.push(format!("{p}={s}")),
+                    _ => problems.push(format!("sweep.grid.axes[{k}]: no path and spec strings")),
+                }
+            }
+        }
+    }
+    let mut metrics = Vec::new();
+    match sweep.get("metrics").and_then(Value::as_array) {
+        None => problems.push("sweep.metrics: missing, or not an array".to_string()),
+        Some(ms) => {
+            for (k, m) in ms.iter().enumerate() {
+                match m.get("name").and_then(Value::as_str) {
+                    Some(name) => metrics.push(name.to_string()),
+                    None => problems.push(format!("sweep.metrics[{k}]: no name string")),
+                }
+            }
+        }
+    }
+    let seed = sweep.get("seed").and_then(Value::as_u64);
+    if seed.is_none() {
+        problems.push("sweep.seed: missing, or not a 64-bit seed".to_string());
+    }
+    let seed_from_flag = sweep.get("seed_source").and_then(Value::as_str) == Some("--seed");
+    let (Some(points), Some(seed), true) = (points, seed, problems.is_empty()) else {
+        return Err(problems);
+    };
+    let grid = grid_of_specs(&specs, points).map_err(|e| vec![format!("sweep.grid.axes: {e}")])?;
+    if points != grid.points() as u64 {
+        return Err(vec![format!(
+            "sweep.grid.points is {points}, but sweep.grid.axes make {} points",
+            grid.points()
+        )]);
+    }
+    // Compared as parsed by the same parser from the text that the sweep writes, so that
+    // a float the default parser misses by an ulp is missed the same way on both sides.
+    let grid_again = serde_json::from_str::<Value>(&grid_json(&grid).to_string()).ok();
+    if sweep.get("grid") != grid_again.as_ref() {
+        problems.push(
+            "sweep.grid: not what katoptra sweep writes for its axes' paths and specs (their kinds or values differ)"
+                .to_string(),
+        );
+    }
+    if !problems.is_empty() {
+        return Err(problems);
+    }
+    let layout = Layout::new(grid, metrics, seed, seed_from_flag);
+    if sweep.get("columns") != Some(&json!(layout.columns)) || layout.metrics.is_empty() {
+        return Err(vec![
+            "sweep.columns: not index, seed, the axes' paths, the metrics' names, error, notes"
+                .to_string(),
+        ]);
+    }
+    let points = layout.grid.points();
+    let mut rows = Vec::with_capacity(raw.rows.len());
+    for (k, r) in raw.rows.iter().enumerate() {
+        match layout.json_row(r.get(), points) {
+            Ok(row) => rows.push(row),
+            Err(e) => problems.extend(e.into_iter().map(|e| format!("rows[{k}]: {e}"))),
+        }
+    }
+    if !problems.is_empty() {
+        return Err(problems);
+    }
+    Ok(SweepFile {
+        format: OutputFormat::Json,
+        header: vec![raw.sweep.get().to_string()],
+        columns: String::new(),
+        points,
+        shard: raw.shard,
+        rows,
+    })
 }
 
 /// `0, 3-5, 9` for sorted indices.

@@ -27,7 +27,7 @@ pub fn run(args: MergeArgs) -> Result<(), Failure> {
         match std::fs::read_to_string(path) {
             Err(e) => p.0.push(format!("{name}: cannot read: {e}")),
             Ok(text) => match parse_sweep_file(&text) {
-                Err(e) => p.0.push(format!("{name}: {e}")),
+                Err(es) => p.0.extend(es.into_iter().map(|e| format!("{name}: {e}"))),
                 Ok(f) => {
                     if let Some(out) = format
                         && f.format != out
