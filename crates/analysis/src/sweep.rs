@@ -1972,10 +1972,16 @@ fn parse_json_file(text: &str) -> Result<SweepFile, Vec<String>> {
     }
     let axes = sweep.pointer("/grid/axes").and_then(Value::as_array);
     let mut specs = Vec::new();
+    let mut product: u64 = 1;
     match axes {
         None => problems.push("sweep.grid.axes: missing, or not an array".to_string()),
         Some(axes) => {
             for (k, a) in axes.iter().enumerate() {
+                let n = a
+                    .get("values")
+                    .and_then(Value::as_array)
+                    .map_or(0, Vec::len);
+                product = product.saturating_mul(n as u64);
                 match (
                     a.get("path").and_then(Value::as_str),
                     a.get("spec").and_then(Value::as_str),
@@ -2006,6 +2012,17 @@ fn parse_json_file(text: &str) -> Result<SweepFile, Vec<String>> {
     let (Some(points), Some(seed), true) = (points, seed, problems.is_empty()) else {
         return Err(problems);
     };
+    // Checked before any axis is parsed (a range's values are made).
+    if product != points {
+        return Err(vec![format!(
+            "sweep.grid.points is {points}, but the values of sweep.grid.axes make {} points",
+            if product == u64::MAX {
+                "too many".to_string()
+            } else {
+                product.to_string()
+            }
+        )]);
+    }
     let grid = grid_of_specs(&specs, points).map_err(|e| vec![format!("sweep.grid.axes: {e}")])?;
     if points != grid.points() as u64 {
         return Err(vec![format!(

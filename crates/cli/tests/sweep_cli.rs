@@ -617,3 +617,312 @@ fn the_docs_example_writes_the_csv_the_docs_show() {
         "docs/sweeps.md shows a different CSV from what its command writes now"
     );
 }
+
+/// A five-point sweep (f/8 to f/16) split into three shards: the unsharded file and the
+/// shards' paths. Shard 1 holds the points 1 and 4.
+fn five_point_shards(dir: &Path, ext: &str, extra: &[&str]) -> (String, Vec<String>) {
+    let run = |out: &Path, shard: Option<usize>| {
+        let mut args: Vec<String> = [
+            "sweep",
+            FIG3,
+            "--vary",
+            "camera.stop.f_number=8:16:5",
+            "--metric",
+            "spot_rms_px",
+            "--point-dir",
+            "0,8",
+            "--distance-mm",
+            "1000",
+            "--rays",
+            "200",
+            "-o",
+            &path_str(out),
+        ]
+        .iter()
+        .chain(extra)
+        .map(|s| s.to_string())
+        .collect();
+        if let Some(i) = shard {
+            args.extend(["--shard".to_string(), format!("{i}/3")]);
+        }
+        ok(&run_owned(&args));
+        path_str(out)
+    };
+    let whole = run(&dir.join(format!("whole.{ext}")), None);
+    let parts = (0..3)
+        .map(|i| run(&dir.join(format!("s{i}.{ext}")), Some(i)))
+        .collect();
+    (whole, parts)
+}
+
+/// Merges `parts` (damaged as `what` says) into `out`: exit code 2, each of `needles` on
+/// stderr, nothing written.
+fn merge_refused(what: &str, parts: &[&str], out: &Path, needles: &[&str]) {
+    let mut args = vec!["merge"];
+    args.extend(parts);
+    let out_s = path_str(out);
+    args.extend(["-o", &out_s]);
+    let o = katoptra(&args);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{what}: {e}");
+    for n in needles {
+        assert!(e.contains(n), "{what}: stderr does not say {n:?}: {e}");
+    }
+    assert!(!out.exists(), "{what}: {out_s} was written");
+}
+
+#[test]
+fn damaged_shard_rows_are_refused_naming_the_file_the_row_and_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_csv = dir.path().join("merged.csv");
+    let (whole, s) = five_point_shards(dir.path(), "csv", &["--seed", "3"]);
+    // What the unsharded run wrote for point 4: the expectation for seed and axis value.
+    let whole_text = std::fs::read_to_string(&whole).unwrap();
+    let row4: Vec<&str> = whole_text
+        .lines()
+        .find(|l| l.starts_with("4,"))
+        .unwrap()
+        .split(',')
+        .collect();
+    let (seed4, f4) = (row4[1].to_string(), row4[2].to_string());
+    assert_eq!(f4, "16");
+    let shard1 = std::fs::read_to_string(&s[1]).unwrap();
+    let bad = path_str(&dir.path().join("x1.csv"));
+    // Shard 1's text with its last line (line 13, point 4) made of `cells`.
+    let with_row4 = |cells: &[&str]| {
+        let (head, _) = shard1.trim_end().rsplit_once('\n').unwrap();
+        format!("{head}\n{}\n", cells.join(","))
+    };
+    let edit = |k: usize, v: &str| {
+        let mut c = row4.clone();
+        c[k] = v;
+        with_row4(&c)
+    };
+    let mut extra = row4.clone();
+    extra.push("");
+    let cases: Vec<(&str, String, Vec<String>)> = vec![
+        (
+            "truncated",
+            shard1[..shard1.len() - 30].to_string(),
+            vec!["x1.csv: line 13: ".into(), "truncated".into()],
+        ),
+        (
+            "an extra column",
+            with_row4(&extra),
+            vec!["x1.csv: line 13 (index 4): 7 cells, but the sweep writes 6".into()],
+        ),
+        (
+            "a NaN metric",
+            edit(3, "NaN"),
+            vec!["x1.csv: line 13 (index 4): spot_rms_px is \"NaN\"".into()],
+        ),
+        (
+            "an infinite metric",
+            edit(3, "inf"),
+            vec!["x1.csv: line 13 (index 4): spot_rms_px is \"inf\"".into()],
+        ),
+        (
+            "a wrong seed",
+            edit(1, "12345"),
+            vec![format!(
+                "x1.csv: line 13 (index 4): seed is 12345, but grid point 4's seed is {seed4}"
+            )],
+        ),
+        (
+            "a wrong axis value",
+            edit(2, "17"),
+            vec!["x1.csv: line 13 (index 4): camera.stop.f_number is \"17\", but grid point 4 has \"16\"".into()],
+        ),
+    ];
+    for (what, text, needles) in &cases {
+        std::fs::write(&bad, text).unwrap();
+        let needles: Vec<&str> = needles.iter().map(String::as_str).collect();
+        merge_refused(
+            &format!("a CSV shard with {what}"),
+            &[&s[0], &bad, &s[2]],
+            &out_csv,
+            &needles,
+        );
+    }
+    // Every problem at once: two damaged rows of one file and a damaged row of another (a
+    // number with a leading zero: the same value, not the text the sweep writes).
+    let mut two = row4.clone();
+    two[3] = "NaN";
+    std::fs::write(&bad, with_row4(&two).replacen(",10,", ",11,", 1)).unwrap();
+    let bad2 = path_str(&dir.path().join("x2.csv"));
+    let shard2 = std::fs::read_to_string(&s[2]).unwrap();
+    let rms2 = shard2.lines().last().unwrap().split(',').nth(3).unwrap();
+    std::fs::write(
+        &bad2,
+        shard2.replace(&format!(",{rms2},"), &format!(",0{rms2},")),
+    )
+    .unwrap();
+    merge_refused(
+        "two CSV shards with three damaged rows",
+        &[&s[0], &bad, &bad2],
+        &out_csv,
+        &[
+            "x1.csv: line 12 (index 1): camera.stop.f_number is \"11\", but grid point 1 has \"10\"",
+            "x1.csv: line 13 (index 4): spot_rms_px is \"NaN\"",
+            &format!(
+                "x2.csv: line 12 (index 2): spot_rms_px is \"0{rms2}\", but katoptra sweep writes it \"{rms2}\""
+            ),
+        ],
+    );
+
+    // JSON: row 4 is shard 1's rows[1].
+    let jdir = dir.path().join("json");
+    std::fs::create_dir(&jdir).unwrap();
+    let out_json = jdir.join("merged.json");
+    let (whole, s) = five_point_shards(&jdir, "json", &["--seed", "3"]);
+    let whole_v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&whole).unwrap()).unwrap();
+    let r4 = &whole_v["rows"][4];
+    let rms = serde_json::to_string(&r4["spot_rms_px"]).unwrap();
+    let seed4 = r4["seed"].to_string();
+    let shard1 = std::fs::read_to_string(&s[1]).unwrap();
+    let row4 = shard1
+        .lines()
+        .find(|l| l.contains("{\"index\":4,"))
+        .unwrap()
+        .trim();
+    assert!(row4.contains(&format!(",\"spot_rms_px\":{rms},")));
+    let bad = path_str(&jdir.join("x1.json"));
+    let edit = |from: &str, to: &str| shard1.replace(row4, &row4.replacen(from, to, 1));
+    let rms_cell = format!("\"spot_rms_px\":{rms}");
+    let cases: Vec<(&str, String, Vec<String>)> = vec![
+        (
+            "truncated",
+            shard1[..shard1.len() - 30].to_string(),
+            vec!["x1.json: invalid sweep JSON".into()],
+        ),
+        (
+            "a missing metric",
+            edit(&format!(",{rms_cell}"), ""),
+            vec!["x1.json: rows[1]: no \"spot_rms_px\" key".into()],
+        ),
+        (
+            "a string metric",
+            edit(&rms_cell, "\"spot_rms_px\":\"abc\""),
+            vec!["x1.json: rows[1]: spot_rms_px is \"abc\"".into()],
+        ),
+        (
+            "an out-of-range metric",
+            edit(&rms_cell, "\"spot_rms_px\":1e999"),
+            vec!["x1.json: rows[1]: spot_rms_px is 1e999".into()],
+        ),
+        (
+            "a wrong seed",
+            edit(&format!("\"seed\":{seed4}"), "\"seed\":1"),
+            vec![format!(
+                "x1.json: rows[1]: seed is 1, but grid point 4's seed is {seed4}"
+            )],
+        ),
+        (
+            "a wrong axis value",
+            edit(
+                "\"camera.stop.f_number\":16.0",
+                "\"camera.stop.f_number\":17.0",
+            ),
+            vec![
+                "x1.json: rows[1]: camera.stop.f_number is 17.0, but grid point 4 has 16.0".into(),
+            ],
+        ),
+    ];
+    for (what, text, needles) in &cases {
+        assert_ne!(text, &shard1, "{what}: the edit applies");
+        std::fs::write(&bad, text).unwrap();
+        let needles: Vec<&str> = needles.iter().map(String::as_str).collect();
+        merge_refused(
+            &format!("a JSON shard with {what}"),
+            &[&s[0], &bad, &s[2]],
+            &out_json,
+            &needles,
+        );
+    }
+
+    // What the sweep writes is still taken: without --seed and with run.seed varied, a
+    // row's seed comes from its own scene's run.seed, and the shards merge byte for byte.
+    for ext in ["csv", "json"] {
+        let sdir = dir.path().join(format!("run-seed-{ext}"));
+        std::fs::create_dir(&sdir).unwrap();
+        let (whole, s) = five_point_shards(&sdir, ext, &["--vary", "run.seed=1,2"]);
+        let merged = sdir.join(format!("merged.{ext}"));
+        ok(&katoptra(&[
+            "merge",
+            &s[0],
+            &s[1],
+            &s[2],
+            "-o",
+            &path_str(&merged),
+        ]));
+        assert!(
+            std::fs::read(&whole).unwrap() == std::fs::read(&merged).unwrap(),
+            "{ext}"
+        );
+    }
+}
+
+#[test]
+fn a_points_count_that_disagrees_with_the_grid_is_refused_before_anything_is_built() {
+    let dir = tempfile::tempdir().unwrap();
+    for ext in ["csv", "json"] {
+        let (_, s) = five_point_shards(dir.path(), ext, &[]);
+        let out = dir.path().join(format!("merged.{ext}"));
+        let rewrite = |name: &str, from: &str, to: &str| -> Vec<String> {
+            s.iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let text = std::fs::read_to_string(p).unwrap();
+                    assert!(text.contains(from), "{p} has {from:?}");
+                    let q = path_str(&dir.path().join(format!("{name}{i}.{ext}")));
+                    std::fs::write(&q, text.replace(from, to)).unwrap();
+                    q
+                })
+                .collect()
+        };
+        let (points, template) = match ext {
+            "csv" => ("# points: 5\n", "# points: {}\n"),
+            _ => ("\"points\": 5,", "\"points\": {},"),
+        };
+        // 2^64 - 1 points in every shard (merge used to abort sizing its work by them:
+        // "memory allocation of 4294967296 bytes failed", exit 134), and fewer points than
+        // the grid has.
+        for n in ["18446744073709551615", "4"] {
+            let p = rewrite(&format!("p{n}-"), points, &template.replace("{}", n));
+            let refs: Vec<&str> = p.iter().map(String::as_str).collect();
+            let says = match ext {
+                "csv" => {
+                    format!("the '# points:' line says {n}, but the '# grid:' line's axes make")
+                }
+                _ => format!("sweep.grid.points is {n}, but"),
+            };
+            let needles: Vec<String> = p.iter().map(|q| format!("{q}: {says}")).collect();
+            let needles: Vec<&str> = needles.iter().map(String::as_str).collect();
+            merge_refused(
+                &format!("{ext} shards of {n} points"),
+                &refs,
+                &out,
+                &needles,
+            );
+        }
+    }
+    // A header whose points and grid agree but exceed the sweep's own limit of 1e8 points.
+    let text = std::fs::read_to_string(dir.path().join("s0.csv")).unwrap();
+    let big = text
+        .replace("# points: 5\n", "# points: 200000000\n")
+        .replace(
+            "camera.stop.f_number=8:16:5 (5 values)",
+            "camera.stop.f_number=8:16:20000 (20000 values) x mirror.k=0:1:10000 (10000 values)",
+        );
+    let q = path_str(&dir.path().join("big.csv"));
+    std::fs::write(&q, big).unwrap();
+    merge_refused(
+        "a CSV header of 2e8 points",
+        &[&q],
+        &dir.path().join("merged.csv"),
+        &[&format!(
+            "{q}: the '# grid:' line: --vary: the grid has more than 100000000 points"
+        )],
+    );
+}
