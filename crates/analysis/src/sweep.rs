@@ -1521,16 +1521,52 @@ fn parse_grid_line(text: &str, points: u64) -> Result<Grid, String> {
     Ok(grid)
 }
 
-/// The cells of one CSV line (RFC 4180).
-fn csv_cells(line: &str) -> Result<Vec<String>, String> {
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .from_reader(line.as_bytes());
-    let mut record = csv::StringRecord::new();
-    match reader.read_record(&mut record) {
-        Ok(_) => Ok(record.iter().map(str::to_string).collect()),
-        Err(e) => Err(format!("not a CSV line: {e}")),
+/// Splits CSV lines into their cells (RFC 4180) with one `csv_core` parser for all of them
+/// (building the parser costs more than parsing a row).
+struct CsvCells {
+    parser: csv_core::Reader,
+    out: Vec<u8>,
+    ends: Vec<usize>,
+}
+
+impl CsvCells {
+    fn new() -> CsvCells {
+        CsvCells {
+            parser: csv_core::Reader::new(),
+            out: Vec::new(),
+            ends: Vec::new(),
+        }
+    }
+
+    /// The cells of the (first) record in `line`.
+    fn of(&mut self, line: &str) -> Vec<String> {
+        self.parser.reset();
+        let mut input = line.as_bytes();
+        // Unquoting only shortens a cell, and n bytes hold at most n + 1 cells.
+        self.out.resize(input.len() + 1, 0);
+        self.ends.resize(input.len() + 2, 0);
+        let (mut nout, mut nend) = (0, 0);
+        // The whole line, then the end of the input, which ends the record.
+        for _ in 0..3 {
+            let (result, nin, o, e) =
+                self.parser
+                    .read_record(input, &mut self.out[nout..], &mut self.ends[nend..]);
+            input = &input[nin..];
+            nout += o;
+            nend += e;
+            if !matches!(result, csv_core::ReadRecordResult::InputEmpty) {
+                break;
+            }
+        }
+        let mut start = 0;
+        self.ends[..nend]
+            .iter()
+            .map(|&end| {
+                let cell = String::from_utf8_lossy(&self.out[start..end]).into_owned();
+                start = end;
+                cell
+            })
+            .collect()
     }
 }
 
@@ -1609,8 +1645,13 @@ impl Layout {
     }
 
     /// Checks one CSV row line (without its newline); the row, or what is wrong with it.
-    fn csv_row(&self, line: &str, points: usize) -> Result<(usize, String), Vec<String>> {
-        let cells = csv_cells(line).map_err(|e| vec![e])?;
+    fn csv_row(
+        &self,
+        csv: &mut CsvCells,
+        line: &str,
+        points: usize,
+    ) -> Result<(usize, String), Vec<String>> {
+        let cells = csv.of(line);
         if cells.len() != self.columns.len() {
             return Err(vec![format!(
                 "{} cells, but the sweep writes {} ({})",
@@ -1667,7 +1708,7 @@ impl Layout {
         problems.extend(self.check_row(&row));
         let again = csv_row(&self.grid, &row);
         if again != line {
-            let want = csv_cells(&again).unwrap_or_default();
+            let want = csv.of(&again);
             let before = problems.len();
             for (k, (got, want)) in cells.iter().zip(&want).enumerate() {
                 if got != want && k != 1 {
@@ -1896,7 +1937,8 @@ fn parse_csv_file(text: &str) -> Result<SweepFile, Vec<String>> {
         return Err(problems);
     };
     // The metrics are the columns between the axes and `error, notes`.
-    let names = csv_cells(column_text).unwrap_or_default();
+    let mut csv = CsvCells::new();
+    let names = csv.of(column_text);
     let first = 2 + grid.axes.len();
     let metrics = names
         .get(first..names.len().saturating_sub(2))
@@ -1926,7 +1968,7 @@ fn parse_csv_file(text: &str) -> Result<SweepFile, Vec<String>> {
             ));
             continue;
         }
-        match layout.csv_row(line, points) {
+        match layout.csv_row(&mut csv, line, points) {
             Ok(row) => rows.push(row),
             Err(e) => {
                 let at = match line.split(',').next() {
@@ -2384,6 +2426,19 @@ mod tests {
         // Pinned: the seeds in existing sweep files must not change.
         assert_eq!(point_seed(1, 0), 6791897765849424158);
         assert_eq!(point_seed(1, 2), 13608149317741381227);
+    }
+
+    #[test]
+    fn csv_lines_split_into_the_cells_that_were_quoted() {
+        let mut csv = CsvCells::new();
+        let line = ["plain", "a, b", "say \"hi\"", "", " x"]
+            .map(csv_field)
+            .join(",");
+        assert_eq!(line, "plain,\"a, b\",\"say \"\"hi\"\"\",,\" x\"");
+        assert_eq!(csv.of(&line), ["plain", "a, b", "say \"hi\"", "", " x"]);
+        // The parser is reused: a second line does not see the first.
+        assert_eq!(csv.of("1,,"), ["1", "", ""]);
+        assert_eq!(csv.of("7"), ["7"]);
     }
 
     #[test]
