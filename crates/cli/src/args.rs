@@ -247,18 +247,69 @@ pub fn load(scene: &Path, set: &[String], problems: Problems) -> Result<LoadedSc
     }
 }
 
-/// This machine's memory for this process, bytes: the total and what is available now,
-/// each the smaller of the system's and its cgroup's (a container's limit). `None` where
-/// `sysinfo` cannot tell.
-pub fn machine_memory_bytes() -> Option<(u64, u64)> {
+/// The memory this process may use, bytes: the total and what is available now, each the
+/// smallest of the system's, its cgroup's (a container's limit) and, on Unix, the process's
+/// address-space limit (`ulimit -v`, less the address space already mapped); `limit` names
+/// the one that sets the total. `None` where `sysinfo` cannot tell.
+#[derive(Clone, Copy, Debug)]
+pub struct Memory {
+    pub total: u64,
+    pub available: u64,
+    pub limit: MemoryLimit,
+}
+
+/// What sets a process's total memory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MemoryLimit {
+    Machine,
+    Cgroup,
+    AddressSpace,
+}
+
+impl Memory {
+    /// The total for a message: "this machine's 25.2 GB".
+    fn total_text(&self) -> String {
+        let gb = self.total as f64 / 1e9;
+        match self.limit {
+            MemoryLimit::Machine => format!("this machine's {gb:.1} GB"),
+            MemoryLimit::Cgroup => format!("this cgroup's {gb:.1} GB"),
+            MemoryLimit::AddressSpace => {
+                format!("the {gb:.1} GB address-space limit (ulimit -v)")
+            }
+        }
+    }
+}
+
+pub fn machine_memory_bytes() -> Option<Memory> {
     let mut system = sysinfo::System::new().ok()?;
     system.refresh_memory();
-    let (mut total, mut available) = (system.total_memory(), system.available_memory());
+    let mut m = Memory {
+        total: system.total_memory(),
+        available: system.available_memory(),
+        limit: MemoryLimit::Machine,
+    };
     if let Some(cgroup) = system.cgroup_limits() {
-        total = total.min(cgroup.total_memory);
-        available = available.min(cgroup.free_memory);
+        if cgroup.total_memory < m.total {
+            m.total = cgroup.total_memory;
+            m.limit = MemoryLimit::Cgroup;
+        }
+        m.available = m.available.min(cgroup.free_memory);
     }
-    (total > 0).then_some((total, available))
+    #[cfg(unix)]
+    if let Ok((soft, _)) = rlimit::getrlimit(rlimit::Resource::AS)
+        && soft != rlimit::INFINITY
+    {
+        if soft < m.total {
+            m.total = soft;
+            m.limit = MemoryLimit::AddressSpace;
+        }
+        let mapped = sysinfo::get_current_pid().ok().and_then(|pid| {
+            system.refresh_processes(sysinfo::ProcessesToUpdate::Some(&[pid]), false);
+            system.process(pid).map(sysinfo::Process::virtual_memory)
+        });
+        m.available = m.available.min(soft.saturating_sub(mapped.unwrap_or(0)));
+    }
+    (m.total > 0).then_some(m)
 }
 
 /// Whether a run that needs about `needed` bytes at its peak fits this machine: an input
@@ -267,21 +318,46 @@ pub fn machine_memory_bytes() -> Option<(u64, u64)> {
 pub fn memory_check(flag: &str, what: &str, needed: u64, why: &str) -> Option<String> {
     let gb = |b: u64| b as f64 / 1e9;
     match machine_memory_bytes() {
-        Some((total, _)) if needed > total => Some(format!(
-            "{flag}: {what} needs about {:.1} GB of memory ({why}), more than this machine's {:.1} GB",
+        Some(m) if needed > m.total => Some(format!(
+            "{flag}: {what} needs about {:.1} GB of memory ({why}), more than {}",
             gb(needed),
-            gb(total)
+            m.total_text()
         )),
-        Some((_, available)) if needed > available => {
+        Some(m) if needed > m.available => {
             eprintln!(
                 "warning: {what} needs about {:.1} GB of memory ({why}) and {:.1} GB is available now; it may run out",
                 gb(needed),
-                gb(available)
+                gb(m.available)
             );
             None
         }
         _ => None,
     }
+}
+
+/// A run's memory as a function of its ray count: `base + per_ray * rays` bytes.
+#[derive(Clone, Copy, Debug)]
+pub struct RayBytes {
+    pub per_ray: u64,
+    pub base: u64,
+}
+
+/// [`memory_check`] for a spot or footprint of `rays` rays, on `--rays` when it was given,
+/// else on the scene's `run.rays`.
+pub fn rays_memory_check(
+    flag_given: bool,
+    what: &str,
+    rays: u64,
+    bytes: RayBytes,
+) -> Option<String> {
+    memory_check(
+        if flag_given { "--rays" } else { "run.rays" },
+        &format!("{what} of {rays} rays"),
+        bytes
+            .base
+            .saturating_add(bytes.per_ray.saturating_mul(rays)),
+        &format!("about {} bytes a ray", bytes.per_ray),
+    )
 }
 
 /// Problems with the output directory, found without creating anything: the directory (or,

@@ -1,7 +1,7 @@
 //! `katoptra footprint`: what one sensor point sees.
 
 use crate::Failure;
-use crate::args::{Problems, load};
+use crate::args::{Problems, RayBytes, load, rays_memory_check};
 use katoptra_estimate::footprint::class_directions_deg;
 use katoptra_estimate::footprint_stats;
 use katoptra_optics::Vec2;
@@ -37,6 +37,14 @@ pub struct FootprintArgs {
     pub plot: Option<PathBuf>,
 }
 
+/// A footprint's peak memory, measured with `/usr/bin/time` on the Figure 3 scene: 262 MB
+/// at 2e6 rays and 871 MB at 8e6, 104 bytes a ray (every ray's direction, class and weight
+/// are kept, and sorted for the quantiles) over about 60 MB.
+const FOOTPRINT_BYTES: RayBytes = RayBytes {
+    per_ray: 105,
+    base: 64_000_000,
+};
+
 pub fn run(args: FootprintArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
     let pixel = p
@@ -54,6 +62,11 @@ pub fn run(args: FootprintArgs) -> Result<(), Failure> {
     let scene = load(&args.scene, &args.set, p)?;
     let pixel = pixel.ok_or_else(|| Failure::Internal(anyhow::anyhow!("no pixel")))?;
     let rays = rays.unwrap_or(scene.run.rays);
+    if let Some(problem) =
+        rays_memory_check(args.rays.is_some(), "a footprint", rays, FOOTPRINT_BYTES)
+    {
+        return Err(Failure::Input(vec![problem]));
+    }
     let seed = seed.unwrap_or(scene.run.seed);
     let trace = trace_footprint(&scene.rig, pixel, rays, seed);
     let stats = footprint_stats(&trace);

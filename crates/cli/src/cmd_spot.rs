@@ -1,7 +1,7 @@
 //! `katoptra spot`: the image of one world point, per path class.
 
 use crate::Failure;
-use crate::args::{Problems, load};
+use crate::args::{Problems, RayBytes, load, rays_memory_check};
 use katoptra_estimate::{SpotClassStats, spot_stats};
 use katoptra_optics::Vec3;
 use katoptra_optics::math::direction_from_az_el;
@@ -57,6 +57,14 @@ fn class_json(stats: Option<&SpotClassStats>, rays: u64) -> Value {
         }),
     }
 }
+
+/// A spot's peak memory, measured with `/usr/bin/time` on the Figure 3 scene: 182 MB at 2e6
+/// rays and 551 MB at 8e6, 63 bytes a ray (every ray's landing and weight are kept) over about
+/// 60 MB.
+const SPOT_BYTES: RayBytes = RayBytes {
+    per_ray: 64,
+    base: 64_000_000,
+};
 
 pub fn run(args: SpotArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
@@ -132,6 +140,9 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
         )]));
     }
     let rays = rays.unwrap_or(scene.run.rays);
+    if let Some(problem) = rays_memory_check(args.rays.is_some(), "a spot", rays, SPOT_BYTES) {
+        return Err(Failure::Input(vec![problem]));
+    }
     let seed = seed.unwrap_or(scene.run.seed);
     let trace = trace_spot(&scene.rig, &point, rays, seed);
     let principal = scene.rig.camera.sensor.principal_point_px;

@@ -1,8 +1,9 @@
 //! `katoptra sweep`: metrics over a grid of scene variants, to CSV or JSON (docs/sweeps.md).
 
 use crate::Failure;
-use crate::args::Problems;
-use katoptra_analysis::sweep::{OutputFormat, Shard, SweepInput, prepare};
+use crate::args::{Problems, memory_check};
+use katoptra_analysis::metrics::{Family, MetricKind, viewpoint_rays};
+use katoptra_analysis::sweep::{OutputFormat, Shard, Sweep, SweepInput, prepare};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -293,6 +294,9 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
             return Err(Failure::Input(p.0));
         }
     };
+    if let Some(problem) = memory_problem(&sweep, shard) {
+        return Err(Failure::Input(vec![problem]));
+    }
     let (Some(output), Some(format)) = (&args.output, format) else {
         return Err(Failure::Internal(anyhow::anyhow!("no output file")));
     };
@@ -316,4 +320,58 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
     let text = sweep.render(format, shard, &rows);
     katoptra_output::write_atomic(output, text.as_bytes())?;
     Ok(())
+}
+
+/// A sweep's peak memory against the machine's ([`memory_check`]). A grid point keeps every
+/// ray of its spot (64 bytes a ray) or footprint (105 bytes), as `spot` and `footprint` do
+/// (cmd_spot.rs, cmd_footprint.rs: measured), and every line of a viewpoint fit (56 bytes,
+/// docs/sweeps.md); its metrics run one after another, so the largest counts. Points run in
+/// parallel, up to one a thread. (A `run.rays` axis is not looked into: the base ray count is
+/// used.)
+fn memory_problem(sweep: &Sweep, shard: Option<Shard>) -> Option<String> {
+    let rays = sweep.base_rays();
+    let (flag, per_point) = sweep
+        .metrics
+        .iter()
+        .map(|m| match m.kind {
+            MetricKind::Viewpoint(bundle, _) => (
+                "--viewpoint-grid/--pupil-samples",
+                56 * viewpoint_rays(sweep.viewpoint_grid, sweep.pupil_samples, bundle),
+            ),
+            kind => {
+                let flag = if sweep.rays.is_some() {
+                    "--rays"
+                } else {
+                    "run.rays"
+                };
+                let per_ray = if kind.family() == Family::Spot {
+                    64
+                } else {
+                    105
+                };
+                (flag, per_ray * rays)
+            }
+        })
+        .max_by_key(|&(_, bytes)| bytes)?;
+    let points = shard.map_or(sweep.points() as u64, |s| {
+        (sweep.points() as u64).div_ceil(s.count)
+    });
+    let in_flight = (rayon::current_num_threads() as u64).min(points).max(1);
+    let gb = per_point as f64 / 1e9;
+    let (what, why) = if in_flight == 1 {
+        ("a sweep point".to_string(), "its rays or lines".to_string())
+    } else {
+        (
+            format!("a sweep with {in_flight} grid points at once"),
+            format!("{gb:.1} GB a point, one point a thread: fewer --threads lower it"),
+        )
+    };
+    memory_check(
+        flag,
+        &what,
+        per_point
+            .saturating_mul(in_flight)
+            .saturating_add(64_000_000),
+        &why,
+    )
 }

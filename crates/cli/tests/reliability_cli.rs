@@ -753,6 +753,75 @@ fn a_full_standard_stream_is_an_output_error_not_a_panic() {
     assert_eq!(out.status.code(), Some(2));
 }
 
+/// This machine's memory (`MemTotal` of /proc/meminfo), kB.
+#[cfg(target_os = "linux")]
+fn mem_total_kb() -> u64 {
+    let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap();
+    meminfo
+        .lines()
+        .find_map(|l| l.strip_prefix("MemTotal:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap()
+}
+
+/// Under an address-space limit (`ulimit -v`, here 4 GB) a spot, a footprint or a sweep
+/// that would exceed it is an input error on the flag or scene value that sized it, with the
+/// estimate; before, `spot --rays 1e8` (the documented maximum) aborted with "memory
+/// allocation of 3106383712 bytes failed" after 12 s and `footprint --rays 1e8` at once.
+/// Runs that fit still run.
+#[cfg(target_os = "linux")]
+#[test]
+fn runs_beyond_the_address_space_limit_are_input_errors() {
+    if mem_total_kb() < 5_000_000 {
+        eprintln!(
+            "skipped: this machine's memory, not the 4 GB address-space limit, is the smaller"
+        );
+        return;
+    }
+    let limited = |args: &str| {
+        Command::new("sh")
+            .arg("-c")
+            .arg(format!("ulimit -v 4000000 && exec \"$0\" {args}"))
+            .arg(env!("CARGO_BIN_EXE_katoptra"))
+            .current_dir(root())
+            .output()
+            .expect("run katoptra under sh")
+    };
+    let limit = "more than the 4.1 GB address-space limit (ulimit -v)";
+    for (args, needle) in [
+        (
+            format!("spot {FIG3} --direction 0,8 --distance-mm 1000 --rays 100000000"),
+            "--rays: a spot of 100000000 rays needs about 6.5 GB",
+        ),
+        (
+            format!("footprint {FIG3} --pixel 600,246 --set run.rays=40000000"),
+            "run.rays: a footprint of 40000000 rays needs about 4.3 GB",
+        ),
+        (
+            format!(
+                "sweep {FIG3} --metric viewpoint_bundle_rms_mm --viewpoint-grid 4096x4096 --pupil-samples 5 -o never.csv"
+            ),
+            "--viewpoint-grid/--pupil-samples: a sweep point needs about 4.8 GB",
+        ),
+        (
+            format!(
+                "--threads 2 sweep {FIG3} --vary camera.stop.f_number=8,11 --metric spot_rms_px --point-dir 0,8 --distance-mm 1000 --rays 40000000 -o never.csv"
+            ),
+            "--rays: a sweep with 2 grid points at once needs about 5.2 GB",
+        ),
+    ] {
+        let out = limited(&args);
+        let e = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args}: {e}");
+        assert!(e.contains(needle) && e.contains(limit), "{args}: {e}");
+        assert!(e.contains("1 problem found"), "{args}: {e}");
+    }
+    assert!(!root().join("never.csv").exists());
+    // Within the limit it runs.
+    let out = limited(&format!("footprint {FIG3} --pixel 600,246 --rays 1000"));
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+}
+
 /// `bench --mesh-segments` beyond what memory holds is an input error, not an allocation
 /// failure.
 #[test]
@@ -778,12 +847,7 @@ fn an_oversized_bench_mesh_is_an_input_error() {
 #[cfg(target_os = "linux")]
 #[test]
 fn a_bench_render_beyond_the_machines_memory_is_an_input_error() {
-    let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap();
-    let total_kb: u64 = meminfo
-        .lines()
-        .find_map(|l| l.strip_prefix("MemTotal:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        .unwrap();
+    let total_kb = mem_total_kb();
     if total_kb * 1024 > 94_500_000_000 {
         eprintln!("skipped: this machine has {total_kb} kB, enough for the bench's largest render");
         return;

@@ -197,7 +197,8 @@ fn a_render_larger_than_the_machines_memory_is_refused() {
         let e = refused(&out, &format!("{flag}: a render of "));
         assert!(
             e.contains("GB of memory (about 400 bytes a pixel")
-                && e.contains("more than this machine's"),
+                && (e.contains("more than this machine's")
+                    || e.contains("more than this cgroup's")),
             "{e}"
         );
         assert!(e.contains("1 problem found"), "{e}");
