@@ -1019,6 +1019,24 @@ fn build_pattern(cx: &mut Ctx, path: &str, p: &PatternSpec) -> Option<Pattern> {
                 },
             };
             let texture = texture?;
+            let brightest = texture
+                .pixels()
+                .iter()
+                .flatten()
+                .fold(0.0f64, |m, &c| m.max(f64::from(c)));
+            if brightest * scale > MAX_RADIANCE {
+                cx.err(
+                    format!("{path}.scale"),
+                    format!(
+                        "{file}'s brightest channel ({}) times the scale ({}) is {}, above the largest radiance, {} (a rendered layer's variance must fit OpenEXR's float32)",
+                        num(brightest),
+                        num(*scale),
+                        num(brightest * scale),
+                        num(MAX_RADIANCE)
+                    ),
+                );
+                return None;
+            }
             (scale.is_finite() && *scale >= 0.0).then_some(Pattern::Image {
                 texture,
                 scale: *scale,

@@ -498,7 +498,13 @@ pub enum OccluderSpec {
     },
 }
 
-/// Linear RGB radiance `[r, g, b]`, each >= 0.
+/// The largest radiance a scene may give (any unit): a rendered layer's per-pixel variance is
+/// of the order of the radiance squared and is stored as OpenEXR `f32` (at most 3.4e38), so
+/// radiances up to 1e18 keep every layer finite (a uniform environment of 1e20 put `inf` in
+/// `total_variance`, and 1e39 in `total` itself).
+pub const MAX_RADIANCE: f64 = 1e18;
+
+/// Linear RGB radiance `[r, g, b]`, each >= 0 and at most [`MAX_RADIANCE`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct Rgb(pub [f64; 3]);
@@ -510,9 +516,9 @@ impl JsonSchema for Rgb {
 
     fn json_schema(_: &mut SchemaGenerator) -> Schema {
         json_schema!({
-            "description": "Linear RGB radiance [r, g, b], each >= 0.",
+            "description": "Linear RGB radiance [r, g, b], each >= 0 and at most 1e18 (a rendered layer's variance, about the radiance squared, must fit OpenEXR's float32).",
             "type": "array",
-            "items": { "type": "number", "minimum": 0 },
+            "items": { "type": "number", "minimum": 0, "maximum": MAX_RADIANCE },
             "minItems": 3,
             "maxItems": 3
         })
@@ -664,9 +670,10 @@ pub enum PatternSpec {
     Image {
         /// Image file, relative to the scene file's directory.
         file: String,
-        /// Radiance multiplier.
+        /// Radiance multiplier; the image's brightest channel times it is at most 1e18 (as
+        /// for `Rgb`).
         #[serde(default = "one")]
-        #[schemars(range(min = 0))]
+        #[schemars(range(min = 0, max = 1e18))]
         scale: f64,
     },
 }

@@ -206,3 +206,59 @@ fn a_pose_that_brings_the_mirror_onto_the_lens_is_named_and_measured_exactly() {
         "{e}"
     );
 }
+
+/// Radiances are at most 1e18 (`MAX_RADIANCE`): a rendered layer's variance, about the
+/// radiance squared, is stored as OpenEXR float32 (at most 3.4e38); a uniform environment of
+/// 1e20 put `inf` in `total_variance`. An image's brightest channel times its `scale` obeys the
+/// same limit.
+#[test]
+fn radiances_beyond_what_a_float32_layer_holds_are_errors() {
+    let with_env = |env: serde_json::Value| {
+        let mut v = base();
+        put(&mut v, "/world/environment", env);
+        v
+    };
+    let e = errors_of(
+        &with_env(json!({"type": "uniform", "radiance": [1e20, 1, 1]})),
+        &[],
+    );
+    assert!(
+        e.contains("world.environment.radiance[0]: must be in [0, 1e18], got 1e20"),
+        "{e}"
+    );
+    load_value(
+        &with_env(json!({"type": "uniform", "radiance": [1e18, 1, 1]})),
+        &[],
+    )
+    .unwrap();
+    // A white 2 x 1 PNG (linear 1.0) and a half-grey one: the brightest channel is 1.
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("white.png");
+    image::RgbImage::from_raw(2, 1, vec![255, 255, 255, 128, 128, 128])
+        .unwrap()
+        .save(&png)
+        .unwrap();
+    let file = png.to_str().unwrap();
+    let image = |scale: f64| with_env(json!({"type": "image", "file": file, "scale": scale}));
+    load_value(&image(1e18), &[]).unwrap_or_else(|e| panic!("{e}"));
+    let e = errors_of(&image(1e19), &[]);
+    assert!(
+        e.contains("world.environment.scale: must be in [0, 1e18], got 1e19"),
+        "{e}"
+    );
+    // The scale's own bound does not cover a texel above 1: an EXR texel of 2^127 (about
+    // 1.7e38, exact in f32 and f64) with scale 1 is refused by the product check.
+    let exr = dir.path().join("bright.exr");
+    let bright = image::Rgb32FImage::from_raw(1, 1, vec![2f32.powi(127), 1.0, 1.0]).unwrap();
+    image::DynamicImage::ImageRgb32F(bright).save(&exr).unwrap();
+    let exr_file = exr.to_str().unwrap();
+    let e = errors_of(
+        &with_env(json!({"type": "image", "file": exr_file, "scale": 1})),
+        &[],
+    );
+    assert!(
+        e.contains("world.environment.scale:")
+            && e.contains("brightest channel (1.7014118346046923e38) times the scale (1)"),
+        "{e}"
+    );
+}
