@@ -30,8 +30,10 @@ pub mod dots;
 pub mod study;
 
 pub use study::{
-    DotRecord, Figure9Options, FocusChoice, ModelResult, PanoramaResult, PanoramaStudy,
-    PaperFigure9, StripeTransition, StudyImage, UnwarpStudy, figure9, figure9_with, figure12,
+    DotRecord, Figure9Options, FocusChoice, MAX_VIEW_SIDE_PX, MIN_PANORAMA_STRIPE_ROWS,
+    MIN_VIEW_DOT_SPACING_PX, ModelResult, PanoramaResult, PanoramaStudy, PaperFigure9,
+    StripeTransition, StudyImage, UnwarpStudy, figure9, figure9_with, figure9_world_problems,
+    figure12, figure12_world_problems,
 };
 
 use katoptra_optics::math::{azimuth, direction_from_az_el, elevation, wrap_angle};

@@ -592,7 +592,10 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 /// `katoptra unwarp-study`: the Figure 9 (and Figure 12) experiments, data and images.
 pub fn run_study(args: UnwarpStudyArgs) -> Result<(), Failure> {
     use katoptra_analysis::studies::{Case, Settings};
-    use katoptra_analysis::unwarp::{Figure9Options, FocusChoice, figure9_with, figure12};
+    use katoptra_analysis::unwarp::{
+        Figure9Options, FocusChoice, figure9_with, figure9_world_problems, figure12,
+        figure12_world_problems,
+    };
     let mut p = Problems::default();
     let seed = p.seed(args.seed.as_deref()).unwrap_or(1);
     let focus = match args.focus.as_deref().map(str::trim) {
@@ -646,14 +649,6 @@ pub fn run_study(args: UnwarpStudyArgs) -> Result<(), Failure> {
     if let Some(problem) = output_dir_problem(&args.output) {
         p.0.push(problem);
     }
-    if !p.0.is_empty() {
-        return Err(Failure::Input(p.0));
-    }
-    let Some(focus) = focus else {
-        return Err(Failure::Internal(anyhow::anyhow!(
-            "focus missing after validation"
-        )));
-    };
     let settings = if args.quick {
         Settings::quick(seed)
     } else {
@@ -664,10 +659,49 @@ pub fn run_study(args: UnwarpStudyArgs) -> Result<(), Failure> {
             .map(|x| x.to_string_lossy().into_owned())
             .unwrap_or_default()
     };
+    // Every scene's world against the study's views (dot lattices and stripes the views
+    // cannot resolve, docs/unwarping.md), all reported before any study runs.
+    let figure9_options = Figure9Options::from_settings(&settings);
+    let stripes_flag = if args.stripes.is_empty() {
+        "bundled stripes scene"
+    } else {
+        "--stripes"
+    };
+    let mut worlds: Vec<(&Path, &str, bool)> = scenes
+        .iter()
+        .map(|s| (s.as_path(), "SCENE", true))
+        .collect();
+    if args.figure12 {
+        worlds.extend(stripes.iter().map(|s| (s.as_path(), stripes_flag, false)));
+    }
+    for (scene, flag, dots) in worlds.into_iter().filter(|w| w.0.is_file()) {
+        let shown = scene.display();
+        match Case::new(stem(scene), scene, &[]).load() {
+            Err(e) => p.push(flag, e.message),
+            Ok(loaded) => {
+                let problems = if dots {
+                    figure9_world_problems(&loaded.world, &figure9_options)
+                } else {
+                    figure12_world_problems(&loaded.world, &settings)
+                };
+                for problem in problems {
+                    p.push(flag, format!("{shown}: {problem}"));
+                }
+            }
+        }
+    }
+    if !p.0.is_empty() {
+        return Err(Failure::Input(p.0));
+    }
+    let Some(focus) = focus else {
+        return Err(Failure::Internal(anyhow::anyhow!(
+            "focus missing after validation"
+        )));
+    };
     let mut results = Vec::new();
     for scene in &scenes {
         let case = Case::new(stem(scene), scene, &[]);
-        let mut options = Figure9Options::from_settings(&settings);
+        let mut options = figure9_options;
         options.focus = focus;
         let start = std::time::Instant::now();
         let study = figure9_with(&case, &settings, &options)
@@ -750,7 +784,7 @@ pub fn run_study(args: UnwarpStudyArgs) -> Result<(), Failure> {
         );
         for m in &study.mirrors {
             println!(
-                "  {:<36} {:<8} elevations {:.2}..{:.2} deg, {} px/deg; {} of {} stripe boundaries resolved, mean 10-90% width {} deg, mean modulation {}",
+                "  {:<36} {:<8} elevations {:.2}..{:.2} deg, {} px/deg; {} of {} stripe boundaries resolved ({} narrower than the panorama resolves left out), mean 10-90% width {} deg, mean modulation {}",
                 m.case,
                 m.mirror,
                 m.elevation_range_deg[0],
@@ -758,6 +792,7 @@ pub fn run_study(args: UnwarpStudyArgs) -> Result<(), Failure> {
                 fmt_opt(m.pixels_per_degree, 2),
                 m.resolved_transitions,
                 m.transitions.len(),
+                m.unresolvable_transitions,
                 fmt_opt(m.mean_width_deg, 3),
                 fmt_opt(m.mean_modulation, 3)
             );

@@ -342,3 +342,124 @@ fn views_the_model_cannot_fill_are_refused_on_the_right_flag() {
     );
     assert!(!out_png.exists());
 }
+
+/// `DOTS` with its dot lattice, or `STRIPES` with its stripe widths, replaced, in `dir`.
+fn edited_scene(
+    dir: &Path,
+    scene: &str,
+    name: &str,
+    edit: impl Fn(&mut serde_json::Value),
+) -> String {
+    let text = std::fs::read_to_string(root().join(scene)).unwrap();
+    let mut value: serde_json::Value = serde_json::from_str(&text).unwrap();
+    edit(&mut value["world"]["objects"][0]["pattern"]);
+    let path = dir.join(name);
+    std::fs::write(&path, serde_json::to_string_pretty(&value).unwrap()).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+const STRIPES: &str = "scenes/lin-bajcsy-2001-fig3-stripes.json";
+
+/// Dot lattices and stripes the study's views cannot resolve are input errors, reported
+/// together, before anything is listed or rendered: a 0.01 mm lattice on the Figure 3 board
+/// (4.6e9 dots) aborted allocating 5.4 GB, six 1e-6 mm stripes (6.5e8 boundaries) aborted
+/// allocating 6.4 GB, and six 1 mm stripes (0.057 deg against 0.25 deg/px) were reported as
+/// "464 of 473 stripe boundaries resolved ... mean modulation 1.480".
+#[test]
+fn lattices_and_stripes_the_views_cannot_resolve_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let fine_dots = edited_scene(dir.path(), DOTS, "dt_small.json", |p| {
+        p["spacing"] = serde_json::json!([0.01, 0.01]);
+        p["radius"] = serde_json::json!(0.004);
+    });
+    let stripes = |name: &str, w: f64| {
+        edited_scene(dir.path(), STRIPES, name, |p| {
+            p["widths"] = serde_json::json!(vec![w; 6]);
+        })
+    };
+    let (thin, one_mm) = (stripes("st_thin.json", 1e-6), stripes("st_1mm.json", 1.0));
+    let out_dir = dir.path().join("out");
+    let out = katoptra(&[
+        "unwarp-study",
+        &fine_dots,
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--quick",
+        "--figure12",
+        "--stripes",
+        &thin,
+        "--stripes",
+        &one_mm,
+    ]);
+    let e = refused(&out, "3 problems found; nothing was written");
+    for needle in [
+        format!(
+            "SCENE: {fine_dots}: world.objects[0].pattern.spacing: 91439 dot columns 0.01 mm apart"
+        ),
+        "at most 73 columns".into(),
+        format!("--stripes: {thin}: world.objects[0].pattern.widths: no two neighbouring stripes"),
+        format!(
+            "--stripes: {one_mm}: world.objects[0].pattern.widths: no two neighbouring stripes"
+        ),
+        "the widest, 1 mm on the 1000 mm radius cylinder, subtends at most 0.057296 deg (0.229183 rows)".into(),
+    ] {
+        assert!(e.contains(&needle), "{needle:?} in {e}");
+    }
+    assert!(!out_dir.exists(), "nothing written");
+    // Rows too close for the detector, with columns it could detect.
+    let rows = edited_scene(dir.path(), DOTS, "rows.json", |p| {
+        p["spacing"] = serde_json::json!([101.6, 1.0]);
+        p["radius"] = serde_json::json!(0.4);
+    });
+    let out = katoptra(&[
+        "unwarp-study",
+        &rows,
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--quick",
+    ]);
+    refused(
+        &out,
+        "world.objects[0].pattern.spacing: dot rows 1 mm apart are",
+    );
+    assert!(!out_dir.exists(), "nothing written");
+}
+
+/// With three 40 mm stripes (9.2 rows at 0.25 deg/px) and three 1 mm ones (0.23 rows) a
+/// period, only the boundaries between two 40 mm stripes are measured; the others are
+/// counted as left out, not reported as resolved.
+#[test]
+fn only_stripe_boundaries_the_panorama_resolves_are_measured() {
+    let dir = tempfile::tempdir().unwrap();
+    let mixed = edited_scene(dir.path(), STRIPES, "mixed.json", |p| {
+        p["widths"] = serde_json::json!([40.0, 40.0, 40.0, 1.0, 1.0, 1.0]);
+    });
+    let out_dir = dir.path().join("out");
+    let out = katoptra(&[
+        "unwarp-study",
+        DOTS,
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--quick",
+        "--figure12",
+        "--stripes",
+        &mixed,
+    ]);
+    ok(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains(
+            "7 of 7 stripe boundaries resolved (12 narrower than the panorama resolves left out)"
+        ),
+        "{text}"
+    );
+    let study: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("figure12.json")).unwrap())
+            .unwrap();
+    let mirror = &study["mirrors"][0];
+    assert_eq!(mirror["unresolvable_transitions"], 12);
+    for t in mirror["transitions"].as_array().unwrap() {
+        let m = t["modulation"].as_f64().unwrap();
+        assert!((0.5..1.1).contains(&m), "{t}");
+    }
+}

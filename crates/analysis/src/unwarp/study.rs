@@ -28,7 +28,7 @@ use katoptra_estimate::spot_stats;
 use katoptra_optics::math::{azimuth, direction_from_az_el, elevation};
 use katoptra_optics::world::{Pattern, StripeAxis, World, WorldObject, WorldShape};
 use katoptra_optics::{MirrorShape, Rig, Vec2, Vec3};
-use katoptra_scene::LoadedScene;
+use katoptra_scene::{LoadedScene, num};
 use katoptra_trace::render::{PixelWindow, RenderSettings};
 use katoptra_trace::trace_spot;
 use serde::Serialize;
@@ -316,8 +316,37 @@ struct Grid {
     dots: Vec<(usize, usize, Vec3)>,
 }
 
-fn find_grid(world: &World) -> Option<Grid> {
-    for object in &world.objects {
+/// The closest dot spacing (view px) at which the detector can accept a dot at all: its
+/// smallest accepted component is 3 px (`min_area_px`), whose bounding box spans at least
+/// 2 px, and a component spanning more than `max_extent_px` = 3/4 of the spacing is rejected
+/// (`DetectOptions::for_grid`; docs/unwarping.md, "Detection and matching"): 2 <= 0.75 s,
+/// s >= 8/3 px. Closer dots cannot be detected, so the board cannot be measured.
+pub const MIN_VIEW_DOT_SPACING_PX: f64 = 2.0 / 0.75;
+
+/// The tallest Figure 9 view (px): the height follows the grid's aspect, so a tall grid
+/// makes a tall view; `katoptra unwarp`'s limit on a view side (docs/unwarping.md,
+/// "Views and resampling").
+pub const MAX_VIEW_SIDE_PX: f64 = 16384.0;
+
+/// The Figure 9 view puts the grid's outer dot centres at 80% of its half-width and 75% of
+/// its half-height ([`figure9_with`]; docs/unwarping.md, "The Figure 9 experiment").
+const VIEW_FILL_X: f64 = 0.8;
+const VIEW_FILL_Y: f64 = 0.75;
+
+/// The first plane with a dots pattern whose lattice has a dot on the board, with its index
+/// in `world.objects`; an error naming `world.objects[i].pattern.spacing` when the study's
+/// view (`view_width_px` wide) cannot resolve the lattice, checked on the lattice's counts
+/// before any dot is listed (a 0.01 mm lattice on the 914 x 508 mm board is 4.6e9 dots).
+///
+/// The view is sized by the dots: its outer dot columns span [`VIEW_FILL_X`] of the width,
+/// so `n_u` columns are `0.8 W / (n_u - 1)` px apart (exact for a board facing the view, the
+/// typical spacing otherwise), at least [`MIN_VIEW_DOT_SPACING_PX`] when
+/// `n_u <= 0.8 W / s_min + 1`. At that scale, `0.8 W / ((n_u - 1) spacing_u)` px per mm, rows `spacing_v` apart are
+/// `spacing_v / spacing_u` times as far apart as the columns, and `n_v` rows make a view
+/// `(n_v - 1) row_px / 0.75` px tall, at most [`MAX_VIEW_SIDE_PX`]. [`figure9_with`] checks
+/// the measured spacing and height of the view it builds against the same limits.
+fn find_grid(world: &World, view_width_px: u32) -> Result<Option<(usize, Grid)>, String> {
+    for (index, object) in world.objects.iter().enumerate() {
         let WorldObject { shape, pattern, .. } = object;
         let (
             WorldShape::Plane {
@@ -338,35 +367,97 @@ fn find_grid(world: &World) -> Option<Grid> {
         else {
             continue;
         };
-        let mut us = Vec::new();
-        let k0 = ((-half_width + radius - offset[0]) / spacing[0]).ceil() as i64;
-        let k1 = ((half_width - radius - offset[0]) / spacing[0]).floor() as i64;
-        for k in k0..=k1 {
-            us.push(offset[0] + k as f64 * spacing[0]);
+        // Counts in f64: they may be far beyond any integer type's range.
+        let k0 = ((-half_width + radius - offset[0]) / spacing[0]).ceil();
+        let k1 = ((half_width - radius - offset[0]) / spacing[0]).floor();
+        let l0 = ((-half_height + radius - offset[1]) / spacing[1]).ceil();
+        let l1 = ((half_height - radius - offset[1]) / spacing[1]).floor();
+        let (n_u, n_v) = (k1 - k0 + 1.0, l1 - l0 + 1.0);
+        if !(n_u >= 1.0 && n_v >= 1.0) {
+            continue;
         }
-        let mut vs = Vec::new();
-        let l0 = ((-half_height + radius - offset[1]) / spacing[1]).ceil() as i64;
-        let l1 = ((half_height - radius - offset[1]) / spacing[1]).floor() as i64;
-        for l in (l0..=l1).rev() {
-            vs.push(offset[1] + l as f64 * spacing[1]);
+        let path = format!("world.objects[{index}].pattern.spacing");
+        let width = f64::from(view_width_px);
+        let span_px = VIEW_FILL_X * width;
+        let max_columns = (span_px / MIN_VIEW_DOT_SPACING_PX).floor() + 1.0;
+        let mut problems = Vec::new();
+        if n_u > max_columns {
+            problems.push(format!(
+                "{path}: {} dot columns {} mm apart across the {} mm wide board; the study's {view_width_px} px wide view spans the outer columns over 80% of its width, {:.3} px apart, and the dot detector needs {:.3} px (docs/unwarping.md, \"Detection and matching\"): at most {max_columns} columns",
+                num(n_u),
+                num(spacing[0]),
+                num(2.0 * half_width),
+                span_px / (n_u - 1.0),
+                MIN_VIEW_DOT_SPACING_PX
+            ));
+        } else if n_v > 1.0 {
+            let row_px = spacing[1] * span_px / ((n_u - 1.0).max(1.0) * spacing[0]);
+            let height_px = (n_v - 1.0) * row_px / VIEW_FILL_Y;
+            if row_px < MIN_VIEW_DOT_SPACING_PX {
+                problems.push(format!(
+                    "{path}: dot rows {} mm apart are {:.3} px apart in the study's {view_width_px} px wide view (its scale set by the {} columns {} mm apart), and the dot detector needs {:.3} px (docs/unwarping.md, \"Detection and matching\")",
+                    num(spacing[1]),
+                    row_px,
+                    num(n_u),
+                    num(spacing[0]),
+                    MIN_VIEW_DOT_SPACING_PX
+                ));
+            } else if height_px > MAX_VIEW_SIDE_PX {
+                problems.push(format!(
+                    "{path}: {} dot rows {} mm apart make the study's view {} px tall (rows {:.3} px apart over 75% of its height), more than the {} px limit",
+                    num(n_v),
+                    num(spacing[1]),
+                    num(height_px.round()),
+                    row_px,
+                    MAX_VIEW_SIDE_PX
+                ));
+            }
         }
-        let mut dots = Vec::new();
+        if !problems.is_empty() {
+            return Err(problems.join("; "));
+        }
+        // Bounded now: at most `max_columns` x (0.75 * 16384 / (8/3) + 1) dots.
+        let us: Vec<f64> = (k0 as i64..=k1 as i64)
+            .map(|k| offset[0] + k as f64 * spacing[0])
+            .collect();
+        let vs: Vec<f64> = (l0 as i64..=l1 as i64)
+            .rev()
+            .map(|l| offset[1] + l as f64 * spacing[1])
+            .collect();
+        let mut dots = Vec::with_capacity(us.len() * vs.len());
         for (row, v) in vs.iter().enumerate() {
             for (column, u) in us.iter().enumerate() {
                 dots.push((row, column, center + u_axis * *u + v_axis * *v));
             }
         }
-        if dots.is_empty() {
-            continue;
-        }
-        return Some(Grid {
-            centre: *center,
-            radius_mm: *radius,
-            spacing_mm: *spacing,
-            dots,
-        });
+        return Ok(Some((
+            index,
+            Grid {
+                centre: *center,
+                radius_mm: *radius,
+                spacing_mm: *spacing,
+                dots,
+            },
+        )));
     }
-    None
+    Ok(None)
+}
+
+/// Problems with a dots scene's world that keep the Figure 9 study with `options` from
+/// running, found without rendering (the lattice against the view's resolution, see
+/// [`find_grid`]); empty when there is none. For a caller that reports every scene's
+/// problems before running any study.
+pub fn figure9_world_problems(world: &World, options: &Figure9Options) -> Vec<String> {
+    match find_grid(world, view_width_of(options)) {
+        Ok(Some(_)) => Vec::new(),
+        Ok(None) => vec!["the world has no plane with a dots pattern".into()],
+        Err(e) => vec![e],
+    }
+}
+
+/// The Figure 9 view's width (px).
+fn view_width_of(options: &Figure9Options) -> u32 {
+    options.view_width_px.max(16)
 }
 
 /// Renders `window` of the rig's sensor and returns the total layer placed on the grid.
@@ -516,12 +607,14 @@ pub fn figure9_with(
         message,
     };
     let unfocused = case.load()?;
-    let grid = find_grid(&unfocused.world).ok_or_else(|| {
-        err(format!(
-            "{}: the world has no plane with a dots pattern",
-            case.scene.display()
-        ))
-    })?;
+    let (grid_index, grid) = find_grid(&unfocused.world, view_width_of(options))
+        .map_err(|e| err(format!("{}: {e}", case.scene.display())))?
+        .ok_or_else(|| {
+            err(format!(
+                "{}: the world has no plane with a dots pattern",
+                case.scene.display()
+            ))
+        })?;
     let (scene, focus_override, overrides) = focused_scene(case, options.focus, &grid.centre)?;
     let rig = &scene.rig;
     let world = &scene.world;
@@ -576,9 +669,19 @@ pub fn figure9_with(
         ty = ty.max((q.y - 0.5).abs());
     }
     let tan_half = tx / 0.8;
-    let width = options.view_width_px.max(16);
+    let width = view_width_of(options);
     let focal = 0.5 * width as f64 / tan_half;
-    let height = ((2.0 * focal * ty / 0.75).round() as u32).max(8);
+    let height_px = (2.0 * focal * ty / VIEW_FILL_Y).round();
+    // `find_grid` bounded the height for a board facing the view; a tilted one may differ.
+    if !(height_px <= MAX_VIEW_SIDE_PX) {
+        return Err(err(format!(
+            "{}: world.objects[{grid_index}].pattern.spacing: the dot rows make the study's view {} px tall, more than the {} px limit",
+            case.scene.display(),
+            num(height_px),
+            MAX_VIEW_SIDE_PX
+        )));
+    }
+    let height = (height_px as u32).max(8);
     let view = View::Perspective {
         azimuth_deg: az0,
         elevation_deg: el0,
@@ -604,6 +707,15 @@ pub fn figure9_with(
         .get(spacings.len() / 2)
         .copied()
         .unwrap_or(focal * grid.spacing_mm[0] / board_distance);
+    // The same limit `find_grid` checked on the lattice, on the view's measured spacing.
+    if !(spacing_px >= MIN_VIEW_DOT_SPACING_PX) {
+        return Err(err(format!(
+            "{}: world.objects[{grid_index}].pattern.spacing: neighbouring dots are {:.3} px apart in the study's {width} px wide view (the median over the rows), and the dot detector needs {:.3} px (docs/unwarping.md, \"Detection and matching\")",
+            case.scene.display(),
+            spacing_px,
+            MIN_VIEW_DOT_SPACING_PX
+        )));
+    }
     let dot_radius_px = focal * grid.radius_mm / board_distance;
     let dot_area_px = std::f64::consts::PI * dot_radius_px * dot_radius_px;
     let detect_options = DetectOptions::for_grid(dot_area_px, spacing_px);
@@ -897,8 +1009,13 @@ pub struct PanoramaResult {
     pub omni_window_px: [u32; 4],
     pub omni_spp: u32,
     pub omni_seed: u64,
+    /// Boundaries between two whole stripes inside the panorama and the model's elevations,
+    /// both at least [`MIN_PANORAMA_STRIPE_ROWS`] panorama rows tall.
     pub transitions: Vec<StripeTransition>,
     pub resolved_transitions: usize,
+    /// Boundaries in the same elevations left out of `transitions` because a stripe next to
+    /// them spans fewer than [`MIN_PANORAMA_STRIPE_ROWS`] rows: the view cannot resolve them.
+    pub unresolvable_transitions: usize,
     pub mean_width_deg: Option<f64>,
     pub mean_modulation: Option<f64>,
 }
@@ -914,16 +1031,43 @@ pub struct PanoramaStudy {
     pub images: Vec<StudyImage>,
 }
 
+/// The fewest panorama rows a stripe must span for a boundary next to it to be measured: a
+/// stripe's plateau colour is read at its centre row, interpolated between the two nearest
+/// rows, each of which averages the scene over its own height (`render_view` and `unwarp`
+/// sample the pixel's area), so the reading depends on the scene within 1.5 rows of the
+/// centre; only a stripe at least 3 rows tall keeps both of its own boundaries out of it
+/// (docs/unwarping.md, "The Figure 12 panoramas"). A narrower stripe is a blend of its
+/// neighbours in the ideal panorama as in the rig's, and the modulation, the ratio of the
+/// two, compares sampling noise with sampling noise (sub-pixel stripes gave 1.48).
+pub const MIN_PANORAMA_STRIPE_ROWS: f64 = 3.0;
+
 struct StripeGeometry {
     radius_mm: f64,
-    /// Per boundary between two whole stripes: its `v` (= -z, mm) and the `v` of the centres
-    /// of the stripe above it (higher elevation) and of the stripe below it.
-    boundaries: Vec<(f64, f64, f64)>,
+    /// Per boundary between two whole stripes: its `v` (= -z, mm), the `v` of the centres
+    /// of the stripe above it (higher elevation) and of the stripe below it, and whether both
+    /// stripes span [`MIN_PANORAMA_STRIPE_ROWS`] rows of the panorama.
+    boundaries: Vec<(f64, f64, f64, bool)>,
     mid_z: f64,
 }
 
-fn find_stripes(world: &World) -> Option<StripeGeometry> {
-    for object in &world.objects {
+/// The first cylinder with horizontal stripes, with its index in `world.objects`, listing the
+/// boundaries the panorama (elevations `el_deg`, `deg_per_px`) sees. An error naming
+/// `world.objects[i].pattern.widths` when no two neighbouring stripes can both span
+/// [`MIN_PANORAMA_STRIPE_ROWS`] rows, checked before any boundary is listed (six 1e-6 mm
+/// stripes over the 650 mm cylinder are 6.5e8 boundaries).
+///
+/// Elevation on the cylinder is `atan(v / R)` (the listing's `row_of`), so a stripe of width
+/// `w` subtends at most `w / R` rad (at `v = 0`; `d/dv atan(v / R) = R / (R^2 + v^2)`), and
+/// `w R / (R^2 + v^2)` at `v`. When some pair can be resolved, a period spans at least
+/// `2 * 3` rows at `v = 0` and `6 cos^2(el)` at elevation `el`: fewer periods than the
+/// panorama has rows while `cos^2(el) > 1/6` (`|el| < 66` deg; the panorama's reach 17), a
+/// bound checked before listing too.
+fn find_stripes(
+    world: &World,
+    el_deg: [f64; 2],
+    deg_per_px: f64,
+) -> Result<Option<(usize, StripeGeometry)>, String> {
+    for (index, object) in world.objects.iter().enumerate() {
         let (
             WorldShape::Cylinder {
                 radius,
@@ -939,38 +1083,123 @@ fn find_stripes(world: &World) -> Option<StripeGeometry> {
         if s.axis() != StripeAxis::V {
             continue;
         }
+        let path = format!("world.objects[{index}].pattern.widths");
+        let widths = s.widths();
+        let n = widths.len();
+        let r = *radius;
+        let rows_per_rad = 1.0 / deg_per_px.to_radians();
+        // Largest rows a stripe of width `w` can span, and the rows it spans from `v0` up.
+        let max_rows = |w: f64| w / r * rows_per_rad;
+        let rows_at = |v0: f64, w: f64| ((v0 + w) / r).atan() - (v0 / r).atan();
+        let pair_possible = (0..n).any(|k| {
+            max_rows(widths[k]).min(max_rows(widths[(k + n - 1) % n])) >= MIN_PANORAMA_STRIPE_ROWS
+        });
+        if !pair_possible {
+            let widest = widths.iter().copied().fold(0.0, f64::max);
+            return Err(format!(
+                "{path}: no two neighbouring stripes can be told apart in the study's {} deg/px panorama: the widest, {} mm on the {} mm radius cylinder, subtends at most {} deg ({} rows), and a boundary is measured only between two stripes of at least {} rows ({} mm at this radius; docs/unwarping.md, \"The Figure 12 panoramas\")",
+                num(deg_per_px),
+                num(widest),
+                num(r),
+                num((widest / r).to_degrees()),
+                num(max_rows(widest)),
+                MIN_PANORAMA_STRIPE_ROWS,
+                num(MIN_PANORAMA_STRIPE_ROWS / rows_per_rad * r)
+            ));
+        }
+        // Only the part of the cylinder the panorama sees.
         let (v_lo, v_hi) = (-z_max, -z_min);
+        let seen_lo = v_lo.max(r * el_deg[0].to_radians().tan());
+        let seen_hi = v_hi.min(r * el_deg[1].to_radians().tan());
         let period = s.period();
+        let n0 = ((seen_lo - s.offset()) / period).floor() - 1.0;
+        let n1 = ((seen_hi - s.offset()) / period).ceil() + 1.0;
+        let rows = (el_deg[1] - el_deg[0]) / deg_per_px;
+        if n1 - n0 > rows + 3.0 {
+            return Err(format!(
+                "{path}: the stripes' period of {} mm repeats {} times in the study's {} rows panorama: fewer than one row a period cannot be resolved",
+                num(period),
+                num(n1 - n0 + 1.0),
+                num(rows)
+            ));
+        }
         let mut ends = vec![0.0];
         let mut acc = 0.0;
-        for w in s.widths() {
+        for w in widths {
             acc += w;
             ends.push(acc);
         }
         let mut boundaries = Vec::new();
-        let n0 = ((v_lo - s.offset()) / period).floor() as i64 - 1;
-        let n1 = ((v_hi - s.offset()) / period).ceil() as i64 + 1;
-        for n in n0..=n1 {
-            for (k, e) in ends.iter().enumerate().take(s.widths().len()) {
-                let vb = s.offset() + n as f64 * period + e;
-                // The stripe below the boundary in v (lower v: lower elevation) ends here;
-                // the next starts. Stripe k starts at vb with width widths[k]; the previous
-                // one has width widths[k-1].
-                let above = s.widths()[k];
-                let below = s.widths()[(k + s.widths().len() - 1) % s.widths().len()];
-                if vb - below > v_lo && vb + above < v_hi {
-                    boundaries.push((vb, vb + 0.5 * above, vb - 0.5 * below));
+        if seen_hi > seen_lo {
+            for m in n0 as i64..=n1 as i64 {
+                for (k, e) in ends.iter().enumerate().take(n) {
+                    let vb = s.offset() + m as f64 * period + e;
+                    // The stripe below the boundary in v (lower v: lower elevation) ends here;
+                    // the next starts. Stripe k starts at vb with width widths[k]; the previous
+                    // one has width widths[k-1].
+                    let above = widths[k];
+                    let below = widths[(k + n - 1) % n];
+                    if vb - below > v_lo && vb + above < v_hi {
+                        let resolvable = rows_at(vb, above).min(rows_at(vb - below, below))
+                            * rows_per_rad
+                            >= MIN_PANORAMA_STRIPE_ROWS;
+                        boundaries.push((vb, vb + 0.5 * above, vb - 0.5 * below, resolvable));
+                    }
                 }
             }
         }
         boundaries.sort_by(|a, b| a.0.total_cmp(&b.0));
-        return Some(StripeGeometry {
-            radius_mm: *radius,
-            boundaries,
-            mid_z: 0.5 * (z_min + z_max),
-        });
+        return Ok(Some((
+            index,
+            StripeGeometry {
+                radius_mm: r,
+                boundaries,
+                mid_z: 0.5 * (z_min + z_max),
+            },
+        )));
     }
-    None
+    Ok(None)
+}
+
+/// The Figure 12 panorama's elevations (deg) and degrees per pixel for `settings`.
+fn figure12_sampling(settings: &Settings) -> ([f64; 2], [f64; 2], f64) {
+    let deg_per_px = if settings.quick { 0.25 } else { 0.1 };
+    ([-30.0, 30.0], [-10.0, 17.0], deg_per_px)
+}
+
+/// Problems with a stripes scene's world that keep the Figure 12 study from running, found
+/// without rendering: no striped cylinder, stripes too narrow for the panorama (see
+/// [`find_stripes`]), or no boundary the panorama can resolve between its elevations.
+pub fn figure12_world_problems(world: &World, settings: &Settings) -> Vec<String> {
+    let (_, el, deg_per_px) = figure12_sampling(settings);
+    match find_stripes(world, el, deg_per_px) {
+        Ok(None) => vec!["the world has no cylinder with horizontal stripes".into()],
+        Err(e) => vec![e],
+        Ok(Some((index, g))) => {
+            let seen = |v: f64| {
+                let e = (v / g.radius_mm).atan().to_degrees();
+                e > el[0] && e < el[1]
+            };
+            let in_view: Vec<bool> = g
+                .boundaries
+                .iter()
+                .filter(|b| seen(b.2) && seen(b.1))
+                .map(|b| b.3)
+                .collect();
+            if in_view.iter().any(|r| *r) {
+                Vec::new()
+            } else {
+                vec![format!(
+                    "world.objects[{index}].pattern.widths: of the {} stripe boundaries between elevations {} and {} deg none has two stripes of at least {} rows of the {} deg/px panorama on both sides (docs/unwarping.md, \"The Figure 12 panoramas\")",
+                    in_view.len(),
+                    num(el[0]),
+                    num(el[1]),
+                    MIN_PANORAMA_STRIPE_ROWS,
+                    num(deg_per_px)
+                )]
+            }
+        }
+    }
 }
 
 /// Mean colour of each panorama row (over the columns).
@@ -1042,8 +1271,7 @@ fn transition_rows(profile: &[[f64; 3]], y_a: f64, y_b: f64) -> Option<(Option<f
 /// focus. Panorama: azimuth -30..30 deg, elevation -10..17 deg (what both the cone and the
 /// paraboloid of the bundled scenes see), 0.1 deg per pixel (quick: 0.25).
 pub fn figure12(cases: &[Case], settings: &Settings) -> Result<PanoramaStudy, StudyError> {
-    let deg_per_px = if settings.quick { 0.25 } else { 0.1 };
-    let (az, el) = ([-30.0, 30.0], [-10.0, 17.0]);
+    let (az, el, deg_per_px) = figure12_sampling(settings);
     let view = View::Panorama {
         azimuth_range_deg: az,
         elevation_range_deg: el,
@@ -1060,12 +1288,14 @@ pub fn figure12(cases: &[Case], settings: &Settings) -> Result<PanoramaStudy, St
             message,
         };
         let plain = case.load()?;
-        let stripes = find_stripes(&plain.world).ok_or_else(|| {
-            err(format!(
-                "{}: the world has no cylinder with horizontal stripes",
-                case.scene.display()
-            ))
-        })?;
+        let (_, stripes) = find_stripes(&plain.world, el, deg_per_px)
+            .map_err(|e| err(format!("{}: {e}", case.scene.display())))?
+            .ok_or_else(|| {
+                err(format!(
+                    "{}: the world has no cylinder with horizontal stripes",
+                    case.scene.display()
+                ))
+            })?;
         let target = Vec3::new(stripes.radius_mm, 0.0, stripes.mid_z);
         let is_cone = matches!(
             plain.rig.mirror.reference_shape(),
@@ -1115,11 +1345,17 @@ pub fn figure12(cases: &[Case], settings: &Settings) -> Result<PanoramaStudy, St
                 .unwrap_or(f64::NAN)
         };
         let mut transitions = Vec::new();
-        for &(vb, v_above, v_below) in &stripes.boundaries {
+        let mut unresolvable = 0;
+        for &(vb, v_above, v_below, resolvable) in &stripes.boundaries {
             let e_b = (vb / stripes.radius_mm).atan().to_degrees();
             let e_a = (v_above / stripes.radius_mm).atan().to_degrees();
             let e_c = (v_below / stripes.radius_mm).atan().to_degrees();
             if !(e_c > el[0] && e_a < el[1] && e_c > el_range[0] && e_a < el_range[1]) {
+                continue;
+            }
+            // Stripes under `MIN_PANORAMA_STRIPE_ROWS` rows: neither panorama resolves them.
+            if !resolvable {
+                unresolvable += 1;
                 continue;
             }
             let (ya, yb) = (row_of(v_above), row_of(v_below));
@@ -1188,6 +1424,7 @@ pub fn figure12(cases: &[Case], settings: &Settings) -> Result<PanoramaStudy, St
             omni_spp: spp,
             omni_seed: seed,
             resolved_transitions: widths.len(),
+            unresolvable_transitions: unresolvable,
             mean_width_deg: (!widths.is_empty())
                 .then(|| widths.iter().sum::<f64>() / widths.len() as f64),
             mean_modulation: (!mods.is_empty())
@@ -1208,4 +1445,86 @@ pub fn figure12(cases: &[Case], settings: &Settings) -> Result<PanoramaStudy, St
         mirrors,
         images,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn world(scene: &str, overrides: &[&str]) -> World {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(scene);
+        match Case::new("t", &path, overrides).load() {
+            Ok(s) => s.world,
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    const STRIPES: &str = "scenes/lin-bajcsy-2001-fig3-stripes.json";
+    const DOTS: &str = "scenes/lin-bajcsy-2001-fig3-dots.json";
+
+    /// Stripes of 40 mm at 1000 mm span 2.29 deg, 9.2 rows at 0.25 deg/px; 1 mm ones 0.23
+    /// rows. Only the boundaries between two 40 mm stripes are resolvable; sub-pixel stripes
+    /// everywhere are refused before the 6.5e8 boundaries of 1e-6 mm ones are listed.
+    #[test]
+    fn only_boundaries_between_stripes_the_panorama_resolves_are_measured() {
+        let (el, dpp) = ([-10.0, 17.0], 0.25);
+        let Ok(Some((0, bundled))) = find_stripes(&world(STRIPES, &[]), el, dpp) else {
+            panic!("the bundled stripes");
+        };
+        assert!(bundled.boundaries.iter().all(|b| b.3));
+        let mixed = world(
+            STRIPES,
+            &["world.objects[0].pattern.widths=[40,40,40,1,1,1]"],
+        );
+        let Ok(Some((0, g))) = find_stripes(&mixed, el, dpp) else {
+            panic!("mixed stripes");
+        };
+        // Resolvable exactly when both neighbours are 40 mm stripes (centres 20 mm away).
+        let resolvable = g.boundaries.iter().filter(|b| b.3).count();
+        assert!(resolvable >= 4, "{resolvable} of {}", g.boundaries.len());
+        for &(vb, above, below, r) in &g.boundaries {
+            let both_wide = (above - vb - 20.0).abs() < 1e-9 && (vb - below - 20.0).abs() < 1e-9;
+            assert_eq!(r, both_wide, "boundary at v = {vb} mm");
+        }
+        assert!(figure12_world_problems(&mixed, &Settings::quick(1)).is_empty());
+        for w in ["1", "1e-6"] {
+            let thin = world(
+                STRIPES,
+                &[&format!(
+                    "world.objects[0].pattern.widths=[{w},{w},{w},{w},{w},{w}]"
+                )],
+            );
+            let e = find_stripes(&thin, el, dpp).err().unwrap_or_default();
+            assert!(
+                e.starts_with("world.objects[0].pattern.widths: no two neighbouring stripes"),
+                "{e}"
+            );
+            assert_eq!(figure12_world_problems(&thin, &Settings::quick(1)), vec![e]);
+        }
+    }
+
+    /// The bundled 9 x 5 lattice fits the quick 240 px view (at most 73 columns 8/3 px
+    /// apart); a 0.01 mm lattice (4.6e9 dots) is refused on its counts.
+    #[test]
+    fn lattices_beyond_the_view_resolution_are_refused_before_listing() {
+        let Ok(Some((0, grid))) = find_grid(&world(DOTS, &[]), 240) else {
+            panic!("the bundled grid");
+        };
+        assert_eq!(grid.dots.len(), 45);
+        let fine = world(
+            DOTS,
+            &[
+                "world.objects[0].pattern.spacing=[0.01,0.01]",
+                "world.objects[0].pattern.radius=0.004",
+            ],
+        );
+        let e = find_grid(&fine, 240).err().unwrap_or_default();
+        assert!(
+            e.starts_with("world.objects[0].pattern.spacing: 91439 dot columns"),
+            "{e}"
+        );
+        assert!(e.contains("at most 73 columns"), "{e}");
+    }
 }
