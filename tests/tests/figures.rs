@@ -364,9 +364,14 @@ fn unwarping_md_quotes_the_committed_report() {
             wrong.extend(check(t[7], number(&m, "/resolved_transitions"), "resolved"));
             let count = m["transitions"].as_array().map_or(0, Vec::len);
             wrong.extend(check(t[9], count as f64, "boundaries"));
-            wrong.extend(check(t[16], number(&m, "/mean_width_deg"), "mean width"));
             wrong.extend(check(
-                t[20],
+                t[13].trim_start_matches('('),
+                number(&m, "/unresolvable_transitions"),
+                "left out",
+            ));
+            wrong.extend(check(t[24], number(&m, "/mean_width_deg"), "mean width"));
+            wrong.extend(check(
+                t[28],
                 number(&m, "/mean_modulation"),
                 "mean modulation",
             ));
