@@ -671,26 +671,26 @@ fn validate_reports_and_figures_are_the_same_for_any_thread_count() {
     }
 }
 
+/// A small spot printed as JSON: the standard-stream tests' command with output.
+const SPOT_JSON: [&str; 9] = [
+    "spot",
+    FIG3,
+    "--direction",
+    "30,8",
+    "--distance-mm",
+    "1000",
+    "--rays",
+    "2000",
+    "--json",
+];
+
 /// A closed stdout (`katoptra schema | head -0`) ends katoptra quietly with status 141 (the
 /// shell's status for SIGPIPE), not with a panic message: the pipe's read end is closed
 /// before katoptra starts, so its first write fails.
 #[cfg(unix)]
 #[test]
 fn a_closed_stdout_ends_quietly() {
-    for args in [
-        &["schema"][..],
-        &[
-            "spot",
-            FIG3,
-            "--direction",
-            "30,8",
-            "--distance-mm",
-            "1000",
-            "--rays",
-            "2000",
-            "--json",
-        ][..],
-    ] {
+    for args in [&["schema"][..], &SPOT_JSON[..]] {
         let (reader, writer) = std::io::pipe().expect("a pipe");
         drop(reader);
         let out = Command::new(env!("CARGO_BIN_EXE_katoptra"))
@@ -717,18 +717,7 @@ fn a_full_standard_stream_is_an_output_error_not_a_panic() {
             .open("/dev/full")
             .expect("/dev/full")
     };
-    let spot = [
-        "spot",
-        FIG3,
-        "--direction",
-        "30,8",
-        "--distance-mm",
-        "1000",
-        "--rays",
-        "2000",
-        "--json",
-    ];
-    for args in [&["schema"][..], &["check", FIG3][..], &spot[..]] {
+    for args in [&["schema"][..], &["check", FIG3][..], &SPOT_JSON[..]] {
         let out = Command::new(env!("CARGO_BIN_EXE_katoptra"))
             .args(args)
             .current_dir(root())
