@@ -342,6 +342,22 @@ pub struct RayBytes {
     pub base: u64,
 }
 
+/// A spot's peak memory, measured with `/usr/bin/time` on the Figure 3 scene: 182 MB at 2e6
+/// rays and 551 MB at 8e6, 63 bytes a ray (every ray's landing and weight are kept) over about
+/// 60 MB.
+pub const SPOT_BYTES: RayBytes = RayBytes {
+    per_ray: 64,
+    base: 64_000_000,
+};
+
+/// A footprint's peak memory, measured with `/usr/bin/time` on the Figure 3 scene: 262 MB
+/// at 2e6 rays and 871 MB at 8e6, 104 bytes a ray (every ray's direction, class and weight
+/// are kept, and sorted for the quantiles) over about 60 MB.
+pub const FOOTPRINT_BYTES: RayBytes = RayBytes {
+    per_ray: 105,
+    base: 64_000_000,
+};
+
 /// [`memory_check`] for a spot or footprint of `rays` rays, on `--rays` when it was given,
 /// else on the scene's `run.rays`.
 pub fn rays_memory_check(

@@ -1,7 +1,7 @@
 //! `katoptra footprint`: what one sensor point sees.
 
 use crate::Failure;
-use crate::args::{Problems, RayBytes, load, rays_memory_check};
+use crate::args::{FOOTPRINT_BYTES, Problems, load, rays_memory_check};
 use katoptra_estimate::footprint::class_directions_deg;
 use katoptra_estimate::footprint_stats;
 use katoptra_optics::Vec2;
@@ -36,14 +36,6 @@ pub struct FootprintArgs {
     #[arg(long, value_name = "FILE")]
     pub plot: Option<PathBuf>,
 }
-
-/// A footprint's peak memory, measured with `/usr/bin/time` on the Figure 3 scene: 262 MB
-/// at 2e6 rays and 871 MB at 8e6, 104 bytes a ray (every ray's direction, class and weight
-/// are kept, and sorted for the quantiles) over about 60 MB.
-const FOOTPRINT_BYTES: RayBytes = RayBytes {
-    per_ray: 105,
-    base: 64_000_000,
-};
 
 pub fn run(args: FootprintArgs) -> Result<(), Failure> {
     let mut p = Problems::default();

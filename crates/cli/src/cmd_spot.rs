@@ -1,7 +1,7 @@
 //! `katoptra spot`: the image of one world point, per path class.
 
 use crate::Failure;
-use crate::args::{Problems, RayBytes, load, rays_memory_check};
+use crate::args::{Problems, SPOT_BYTES, load, rays_memory_check};
 use katoptra_estimate::{SpotClassStats, spot_stats};
 use katoptra_optics::Vec3;
 use katoptra_optics::math::direction_from_az_el;
@@ -57,14 +57,6 @@ fn class_json(stats: Option<&SpotClassStats>, rays: u64) -> Value {
         }),
     }
 }
-
-/// A spot's peak memory, measured with `/usr/bin/time` on the Figure 3 scene: 182 MB at 2e6
-/// rays and 551 MB at 8e6, 63 bytes a ray (every ray's landing and weight are kept) over about
-/// 60 MB.
-const SPOT_BYTES: RayBytes = RayBytes {
-    per_ray: 64,
-    base: 64_000_000,
-};
 
 pub fn run(args: SpotArgs) -> Result<(), Failure> {
     let mut p = Problems::default();

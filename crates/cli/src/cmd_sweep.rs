@@ -1,9 +1,10 @@
 //! `katoptra sweep`: metrics over a grid of scene variants, to CSV or JSON (docs/sweeps.md).
 
 use crate::Failure;
-use crate::args::{Problems, memory_check};
+use crate::args::{FOOTPRINT_BYTES, Problems, SPOT_BYTES, memory_check};
 use katoptra_analysis::metrics::{Family, MetricKind, viewpoint_rays};
 use katoptra_analysis::sweep::{OutputFormat, Shard, Sweep, SweepInput, prepare};
+use katoptra_analysis::viewpoint::WeightedLine;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -323,9 +324,9 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
 }
 
 /// A sweep's peak memory against the machine's ([`memory_check`]). A grid point keeps every
-/// ray of its spot (64 bytes a ray) or footprint (105 bytes), as `spot` and `footprint` do
-/// (cmd_spot.rs, cmd_footprint.rs: measured), and every line of a viewpoint fit (56 bytes,
-/// docs/sweeps.md); its metrics run one after another, so the largest counts. Points run in
+/// ray of its spot or footprint, as `spot` and `footprint` do ([`SPOT_BYTES`],
+/// [`FOOTPRINT_BYTES`]: measured), and every line of a viewpoint fit (a [`WeightedLine`],
+/// 56 bytes, docs/sweeps.md); its metrics run one after another, so the largest counts. Points run in
 /// parallel, up to one a thread. (A `run.rays` axis is not looked into: the base ray count is
 /// used.)
 fn memory_problem(sweep: &Sweep, shard: Option<Shard>) -> Option<String> {
@@ -336,7 +337,8 @@ fn memory_problem(sweep: &Sweep, shard: Option<Shard>) -> Option<String> {
         .map(|m| match m.kind {
             MetricKind::Viewpoint(bundle, _) => (
                 "--viewpoint-grid/--pupil-samples",
-                56 * viewpoint_rays(sweep.viewpoint_grid, sweep.pupil_samples, bundle),
+                size_of::<WeightedLine>() as u64
+                    * viewpoint_rays(sweep.viewpoint_grid, sweep.pupil_samples, bundle),
             ),
             kind => {
                 let flag = if sweep.rays.is_some() {
@@ -344,12 +346,12 @@ fn memory_problem(sweep: &Sweep, shard: Option<Shard>) -> Option<String> {
                 } else {
                     "run.rays"
                 };
-                let per_ray = if kind.family() == Family::Spot {
-                    64
+                let bytes = if kind.family() == Family::Spot {
+                    SPOT_BYTES
                 } else {
-                    105
+                    FOOTPRINT_BYTES
                 };
-                (flag, per_ray * rays)
+                (flag, bytes.per_ray * rays)
             }
         })
         .max_by_key(|&(_, bytes)| bytes)?;
