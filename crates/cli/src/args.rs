@@ -421,3 +421,28 @@ pub(crate) fn output_dir_problem(dir: &Path) -> Option<String> {
         )),
     }
 }
+
+/// Refuses an output file that is one of the run's inputs (the same file, by device and
+/// inode: also through a symbolic or hard link), which writing it would replace: `sweep
+/// scene.json -o scene.json` overwrote the scene with the sweep's results. `inputs` pairs
+/// each input with what names it (`the scene file`, `mirror.file`). A file that does not
+/// exist yet is no input.
+pub fn output_is_input(p: &mut Problems, flag: &str, output: &Path, inputs: &[(String, &Path)]) {
+    for (what, input) in inputs {
+        if same_file::is_same_file(output, input).unwrap_or(false) {
+            let shown = output.display().to_string();
+            let named = input.display().to_string();
+            let via = if named == shown {
+                String::new()
+            } else {
+                format!(" {named:?}")
+            };
+            p.push(
+                flag,
+                format!(
+                    "{shown:?} is {what}{via}: writing it would replace that input; choose another file"
+                ),
+            );
+        }
+    }
+}

@@ -1,10 +1,10 @@
 //! `katoptra merge`: the shards of one sweep into the file the unsharded run writes.
 
 use crate::Failure;
-use crate::args::Problems;
+use crate::args::{Problems, output_is_input};
 use crate::cmd_sweep::sweep_output;
 use katoptra_analysis::sweep::{merge, parse_sweep_file};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
 pub struct MergeArgs {
@@ -21,6 +21,14 @@ pub struct MergeArgs {
 pub fn run(args: MergeArgs) -> Result<(), Failure> {
     let mut p = Problems::default();
     let format = sweep_output(&mut p, args.output.as_deref());
+    if let Some(output) = &args.output {
+        let shards: Vec<(String, &Path)> = args
+            .files
+            .iter()
+            .map(|f| ("a shard being merged".to_string(), f.as_path()))
+            .collect();
+        output_is_input(&mut p, "--output", output, &shards);
+    }
     let mut files = Vec::new();
     for path in &args.files {
         let name = path.display().to_string();

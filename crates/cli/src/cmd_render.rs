@@ -1,13 +1,13 @@
 //! `katoptra render`: the omni image the rig records, per path class (docs/rendering.md).
 
 use crate::Failure;
-use crate::args::{Problems, memory_check, output_dir_problem};
+use crate::args::{Problems, memory_check, output_dir_problem, output_is_input};
 use indicatif::{ProgressBar, ProgressStyle};
 use katoptra_estimate::film::render;
 use katoptra_output::image_out::{PngSettings, write_rendered};
 use katoptra_trace::render::{PixelWindow, RenderSettings, resampled_sensor};
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(Debug, clap::Args)]
@@ -116,6 +116,18 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
             None
         }
     };
+    if let Some(scene) = scene.as_ref() {
+        let mut p = Problems::default();
+        let inputs: Vec<(String, &Path)> = scene
+            .inputs
+            .iter()
+            .map(|(what, path)| (format!("the scene's {what}"), path.as_path()))
+            .collect();
+        for output in katoptra_output::image_out::rendered_paths(&args.output) {
+            output_is_input(&mut p, "-o", &output, &inputs);
+        }
+        lines.extend(p.0);
+    }
     if let Some(scene) = scene.as_mut() {
         let sensor = scene.rig.camera.sensor;
         let aspect = sensor.height_px as f64 / sensor.width_px as f64;

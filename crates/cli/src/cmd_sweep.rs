@@ -1,7 +1,7 @@
 //! `katoptra sweep`: metrics over a grid of scene variants, to CSV or JSON (docs/sweeps.md).
 
 use crate::Failure;
-use crate::args::{FOOTPRINT_BYTES, Problems, SPOT_BYTES, memory_check};
+use crate::args::{FOOTPRINT_BYTES, Problems, SPOT_BYTES, memory_check, output_is_input};
 use katoptra_analysis::metrics::{Family, MetricKind, viewpoint_rays};
 use katoptra_analysis::sweep::{OutputFormat, Shard, Sweep, SweepInput, prepare};
 use katoptra_analysis::viewpoint::WeightedLine;
@@ -265,6 +265,14 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
             }
         });
     let format = sweep_output(&mut p, args.output.as_deref());
+    if let Some(output) = &args.output {
+        output_is_input(
+            &mut p,
+            "--output",
+            output,
+            &[("the scene file".to_string(), &args.scene)],
+        );
+    }
     let metrics: Vec<String> = args
         .metric
         .iter()

@@ -868,3 +868,65 @@ fn a_bench_render_beyond_the_machines_memory_is_an_input_error() {
     ]);
     ok(&out);
 }
+
+/// An output that is one of the run's inputs is refused before anything runs, and the input
+/// is left as it was: `sweep scene.json -o scene.json` replaced the scene with the sweep's
+/// rows, `merge a.csv b.csv -o b.csv` a shard with the merged file, and a render into the
+/// directory of its environment image `total.png` that image.
+#[cfg(unix)]
+#[test]
+fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let unchanged = |path: &Path, before: &[u8]| {
+        assert_eq!(std::fs::read(path).unwrap(), before, "{}", path.display());
+    };
+    // The scene as the sweep's output, by its own name and through a symbolic link.
+    let scene = scene_in(d, |_| {});
+    let scene_bytes = std::fs::read(&scene).unwrap();
+    let link = d.join("link.json");
+    std::os::unix::fs::symlink(&scene, &link).unwrap();
+    for out in [&scene, &link] {
+        let mut args = small_sweep(out.to_str().unwrap());
+        args[1] = scene.to_str().unwrap();
+        let e = refused(&katoptra(&args), "--output: ");
+        assert!(e.contains("is the scene file"), "{e}");
+        unchanged(&scene, &scene_bytes);
+    }
+    // A shard as the merged file.
+    let shard = |i: usize| {
+        let path = d.join(format!("shard{i}.csv"));
+        let mut args = small_sweep(path.to_str().unwrap());
+        let spec = format!("{i}/2");
+        args.extend(["--shard", &spec]);
+        ok(&katoptra(&args));
+        path
+    };
+    let (a, b) = (shard(0), shard(1));
+    let b_bytes = std::fs::read(&b).unwrap();
+    let (a, b) = (a.to_str().unwrap(), b.to_str().unwrap());
+    let e = refused(&katoptra(&["merge", a, b, "-o", b]), "--output: ");
+    assert!(e.contains("is a shard being merged"), "{e}");
+    unchanged(Path::new(b), &b_bytes);
+    // The scene's environment image among a render's files.
+    let mut png = Vec::new();
+    image::RgbImage::from_pixel(8, 4, image::Rgb([200, 100, 50]))
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .unwrap();
+    std::fs::write(d.join("total.png"), &png).unwrap();
+    let scene = scene_in(d, image_environment("total.png"));
+    let out = katoptra(&[
+        "render",
+        scene.to_str().unwrap(),
+        "-o",
+        d.to_str().unwrap(),
+        "--width",
+        "16",
+        "--spp",
+        "1",
+    ]);
+    let e = refused(&out, "total.png");
+    assert!(e.contains("is the scene's world.environment.file"), "{e}");
+    unchanged(&d.join("total.png"), &png);
+    assert!(!d.join(katoptra_output::image_out::EXR_FILE_NAME).exists());
+}

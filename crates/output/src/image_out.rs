@@ -179,6 +179,15 @@ pub struct PngSettings {
     pub bit_depth: u8,
 }
 
+/// The files [`write_rendered`] writes into `dir`, in its order: a PNG a layer, then the EXR.
+pub fn rendered_paths(dir: &Path) -> Vec<PathBuf> {
+    Layer::ALL
+        .iter()
+        .map(|layer| dir.join(format!("{}.png", layer.name())))
+        .chain(std::iter::once(dir.join(EXR_FILE_NAME)))
+        .collect()
+}
+
 /// Encodes `total.png`, `direct.png`, `ghost.png`, `unreflected.png` (one exposure for all,
 /// so they compare; the four at once on the current rayon pool, each file's bytes the same
 /// whatever the threads) and [`EXR_FILE_NAME`] in memory, then writes each atomically into
@@ -190,10 +199,12 @@ pub fn write_rendered(
     exr_comments: &str,
 ) -> std::result::Result<Vec<PathBuf>, OutputError> {
     use rayon::prelude::*;
+    let paths = rendered_paths(dir);
     let mut files: Vec<(PathBuf, Vec<u8>)> = Layer::ALL
         .par_iter()
-        .map(|&layer| {
-            let path = dir.join(format!("{}.png", layer.name()));
+        .zip(&paths)
+        .map(|(&layer, path)| {
+            let path = path.clone();
             let bytes = encode_png(
                 image.layer(layer),
                 image.width(),

@@ -60,6 +60,7 @@ pub(crate) struct Built {
     pub rig: Rig,
     pub world: World,
     pub warnings: Vec<String>,
+    pub inputs: Vec<(String, PathBuf)>,
 }
 
 struct Ctx<'a> {
@@ -69,6 +70,8 @@ struct Ctx<'a> {
     errors: Vec<SceneError>,
     warnings: Vec<String>,
     textures: HashMap<PathBuf, Arc<Texture>>,
+    /// The files the scene reads, each with the JSON path that names it.
+    inputs: Vec<(String, PathBuf)>,
 }
 
 impl Ctx<'_> {
@@ -105,6 +108,7 @@ pub(crate) fn build(
         errors: Vec::new(),
         warnings: Vec::new(),
         textures: HashMap::new(),
+        inputs: Vec::new(),
     };
     let camera = build_camera(&mut cx, &spec.camera);
     let mirror = build_mirror(&mut cx, &spec.mirror);
@@ -136,6 +140,7 @@ pub(crate) fn build(
             },
             world,
             warnings: cx.warnings,
+            inputs: cx.inputs,
         }),
         // A part was not built because of a value the structural pass reports.
         _ => Err(Vec::new()),
@@ -586,6 +591,7 @@ fn build_mirror(cx: &mut Ctx, m: &MirrorSpec) -> Option<(Mirror, Nearest)> {
                     None
                 } else {
                     let path = cx.base_dir.join(file);
+                    cx.inputs.push(("mirror.file".to_string(), path.clone()));
                     match load_mesh(&path, file, unit) {
                         Err(e) => {
                             cx.err("mirror.file", e);
@@ -1001,6 +1007,7 @@ fn build_pattern(cx: &mut Ctx, path: &str, p: &PatternSpec) -> Option<Pattern> {
         }
         PatternSpec::Image { file, scale } => {
             let full = cx.base_dir.join(file);
+            cx.inputs.push((format!("{path}.file"), full.clone()));
             let texture = match cx.textures.get(&full) {
                 Some(t) => Some(t.clone()),
                 None => match load_texture(&full, file) {

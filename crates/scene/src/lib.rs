@@ -60,6 +60,10 @@ pub struct LoadedScene {
     pub source: Option<PathBuf>,
     /// Problems that do not stop the scene from loading.
     pub warnings: Vec<String>,
+    /// The files the scene reads (meshes, images), each with the JSON path that names it
+    /// (`mirror.file`, `world.objects[0].pattern.file`), resolved against the scene's
+    /// directory: a command refuses to write over them.
+    pub inputs: Vec<(String, PathBuf)>,
 }
 
 impl LoadedScene {
@@ -205,6 +209,7 @@ fn load(
         run,
         source: None,
         warnings: b.warnings,
+        inputs: b.inputs,
     })
 }
 
