@@ -19,7 +19,7 @@
 
 use crate::viewpoint::{ViewpointFit, WeightedLine, fit_lines};
 use katoptra_estimate::footprint::{angle_stats, class_directions_deg, class_fraction, quantiles};
-use katoptra_estimate::{SpotClassStats, spot_stats};
+use katoptra_estimate::{SpotClassStats, spot_stats, unreached_solid_angle_bound_sr};
 use katoptra_optics::math::wrap_angle;
 use katoptra_optics::{Rig, Vec2, Vec3};
 use katoptra_trace::backward::trace_pupil_sample;
@@ -619,8 +619,10 @@ impl Collector<'_> {
     }
 }
 
-fn spot_value(s: &SpotClassStats, q: SpotQuantity) -> f64 {
-    match q {
+/// A spot quantity of a class with statistics; `None` for a standard error from fewer than
+/// two rays.
+fn spot_value(s: &SpotClassStats, q: SpotQuantity) -> Option<f64> {
+    Some(match q {
         SpotQuantity::CentroidX => s.centroid_px[0],
         SpotQuantity::CentroidY => s.centroid_px[1],
         SpotQuantity::CentroidSeX => s.centroid_se_px[0],
@@ -632,8 +634,8 @@ fn spot_value(s: &SpotClassStats, q: SpotQuantity) -> f64 {
         SpotQuantity::Ee80 => s.ee80_px,
         SpotQuantity::Rays => s.rays as f64,
         SpotQuantity::SolidAngle => s.solid_angle_sr,
-        SpotQuantity::SolidAngleSe => s.solid_angle_se_sr,
-    }
+        SpotQuantity::SolidAngleSe => return s.solid_angle_se_sr,
+    })
 }
 
 /// Per-class statistics of a footprint, azimuths taken about their circular mean so that a
@@ -713,16 +715,27 @@ pub fn evaluate(rig: &Rig, metrics: &[Metric], probe: &Probe, seed: u64) -> Eval
                 for &i in &spot_idx {
                     match metrics[i].kind {
                         MetricKind::Spot(class, q) => match stats.class(class) {
-                            Some(s) => c.set(i, Some(spot_value(s, q))),
-                            None => match q {
-                                SpotQuantity::Rays
-                                | SpotQuantity::SolidAngle
-                                | SpotQuantity::SolidAngleSe => c.set(i, Some(0.0)),
-                                _ => match empty.iter_mut().find(|(k, _)| *k == class) {
-                                    Some((_, v)) => v.push(i),
-                                    None => empty.push((class, vec![i])),
-                                },
+                            Some(s) => match spot_value(s, q) {
+                                Some(v) => c.set(i, Some(v)),
+                                None => c.note(
+                                    &[i],
+                                    "a standard error needs at least two rays traced (--rays)",
+                                ),
                             },
+                            // No statistics: no ray of the class landed, or the ones that
+                            // did carry no light (throughput 0), collecting exactly 0 sr.
+                            None => {
+                                let landed = trace.counts.rays_of(class);
+                                match q {
+                                    SpotQuantity::Rays => c.set(i, Some(landed as f64)),
+                                    SpotQuantity::SolidAngle => c.set(i, Some(0.0)),
+                                    SpotQuantity::SolidAngleSe if landed > 0 => c.set(i, Some(0.0)),
+                                    _ => match empty.iter_mut().find(|(k, _)| *k == class) {
+                                        Some((_, v)) => v.push(i),
+                                        None => empty.push((class, vec![i])),
+                                    },
+                                }
+                            }
                         },
                         MetricKind::GhostRatio => {
                             let direct = trace.counts.weight_of(PathClass::Direct);
@@ -737,13 +750,25 @@ pub fn evaluate(rig: &Rig, metrics: &[Metric], probe: &Probe, seed: u64) -> Eval
                     }
                 }
                 for (class, idx) in empty {
-                    c.note(
-                        &idx,
-                        format!(
+                    let why = match (
+                        trace.counts.rays_of(class),
+                        unreached_solid_angle_bound_sr(&trace),
+                    ) {
+                        (0, Some(bound)) => format!(
+                            "no {} ray of the world point reached the sensor (of {} traced: its solid angle is below {bound:.3e} sr at 95 % confidence)",
+                            class.name(),
+                            trace.rays_traced
+                        ),
+                        (0, None) => format!(
                             "no {} ray of the world point reached the sensor",
                             class.name()
                         ),
-                    );
+                        (landed, _) => format!(
+                            "the {landed} {} rays of the world point carry no light (throughput 0)",
+                            class.name()
+                        ),
+                    };
+                    c.note(&idx, why);
                 }
             }
         }

@@ -2,11 +2,11 @@
 
 use crate::Failure;
 use crate::args::{Problems, SPOT_BYTES, load, rays_memory_check};
-use katoptra_estimate::{SpotClassStats, spot_stats};
+use katoptra_estimate::{SpotClassStats, spot_stats, unreached_solid_angle_bound_sr};
 use katoptra_optics::Vec3;
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_output::plot::Figure;
-use katoptra_trace::{PathClass, point_distance_problem, trace_spot};
+use katoptra_trace::{PathClass, SpotTrace, point_distance_problem, trace_spot};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 
@@ -47,14 +47,32 @@ pub struct SpotArgs {
     pub plot: Option<PathBuf>,
 }
 
-fn class_json(stats: Option<&SpotClassStats>, rays: u64) -> Value {
+/// One class's JSON: its statistics, or, for a class without them, its landed rays and a
+/// collected solid angle of 0 with what is known of it: exactly 0 when rays landed but carry
+/// no light (throughput 0); when none landed, unresolved (`solid_angle_se_sr` null) and below
+/// `solid_angle_upper_95_sr` ([`unreached_solid_angle_bound_sr`]).
+fn class_json(stats: Option<&SpotClassStats>, landed: u64, trace: &SpotTrace) -> Value {
     match stats {
-        Some(s) => serde_json::to_value(s).unwrap_or(Value::Null),
-        None => json!({
-            "rays": rays, "solid_angle_sr": 0.0, "solid_angle_se_sr": 0.0, "centroid_px": null,
-            "centroid_se_px": null, "rms_px": null, "radial_rms_px": null, "tangential_rms_px": null,
-            "bbox_px": null, "ee50_px": null, "ee80_px": null
-        }),
+        Some(s) => {
+            let mut v = serde_json::to_value(s).unwrap_or(Value::Null);
+            if let Some(o) = v.as_object_mut() {
+                o.insert("solid_angle_upper_95_sr".into(), Value::Null);
+            }
+            v
+        }
+        None => {
+            let (se, bound) = if landed > 0 {
+                (Some(0.0), None)
+            } else {
+                (None, unreached_solid_angle_bound_sr(trace))
+            };
+            json!({
+                "rays": landed, "solid_angle_sr": 0.0, "solid_angle_se_sr": se,
+                "centroid_px": null, "centroid_se_px": null, "rms_px": null,
+                "radial_rms_px": null, "tangential_rms_px": null, "bbox_px": null,
+                "ee50_px": null, "ee80_px": null, "solid_angle_upper_95_sr": bound
+            })
+        }
     }
 }
 
@@ -149,9 +167,9 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
         "probe_rays": trace.probe_rays,
         "sampled_solid_angle_sr": trace.region_solid_angle_sr,
         "classes": {
-            "direct": class_json(stats.direct.as_ref(), counts.rays_of(PathClass::Direct)),
-            "ghost": class_json(stats.ghost.as_ref(), counts.rays_of(PathClass::Ghost)),
-            "unreflected": class_json(stats.unreflected.as_ref(), counts.rays_of(PathClass::Unreflected)),
+            "direct": class_json(stats.direct.as_ref(), counts.rays_of(PathClass::Direct), &trace),
+            "ghost": class_json(stats.ghost.as_ref(), counts.rays_of(PathClass::Ghost), &trace),
+            "unreflected": class_json(stats.unreflected.as_ref(), counts.rays_of(PathClass::Unreflected), &trace),
         },
         "fates": {
             "direct": counts.rays_of(PathClass::Direct),
@@ -216,10 +234,10 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
         "{:<12} {:>9} {:>12} {:>22} {:>8} {:>8} {:>8} {:>8} {:>8}",
         "class", "rays", "solid angle", "centroid (px)", "rms", "radial", "tang.", "EE50", "EE80"
     );
-    for (name, s) in [
-        ("direct", &stats.direct),
-        ("ghost", &stats.ghost),
-        ("unreflected", &stats.unreflected),
+    for (name, class, s) in [
+        ("direct", PathClass::Direct, &stats.direct),
+        ("ghost", PathClass::Ghost, &stats.ghost),
+        ("unreflected", PathClass::Unreflected, &stats.unreflected),
     ] {
         match s {
             Some(s) => println!(
@@ -235,7 +253,19 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
                 s.ee50_px,
                 s.ee80_px
             ),
-            None => println!("{name:<12} {:>9}", 0),
+            None => match (
+                counts.rays_of(class),
+                unreached_solid_angle_bound_sr(&trace),
+            ) {
+                (0, Some(bound)) => println!(
+                    "{name:<12} {:>9} {:>9.4e} sr at most (95 %): no ray of {} reached the sensor",
+                    0, bound, trace.rays_traced
+                ),
+                (0, None) => println!("{name:<12} {:>9}", 0),
+                (landed, _) => println!(
+                    "{name:<12} {landed:>9}         0 sr: they carry no light (throughput 0)"
+                ),
+            },
         }
     }
     Ok(())

@@ -638,3 +638,99 @@ fn check_says_what_the_chief_rays_meet_when_none_reflects() {
     );
     assert_eq!(note(&[FIG3]), "", "the Figure 3 rig's chief rays reflect");
 }
+
+/// A spot class without statistics says what is known of it. Rays that landed but carry no
+/// light (`mirror.reflectance` 0) are counted in the class table as in the fates line, with
+/// exactly 0 sr; from one ray the standard error is unknown (null), not 0; and a class no ray
+/// reached has an unknown error and a 95 % upper bound, which at f/110000 lies above the
+/// f/11 direct solid angle scaled by the pupil's area (`(11 / 110000)^2`).
+#[test]
+fn spot_classes_without_statistics_say_what_is_known() {
+    let spot = |extra: &[&str]| {
+        let mut args = vec![
+            "spot",
+            FIG3,
+            "--direction",
+            "20,8",
+            "--distance-mm",
+            "1000",
+            "--json",
+        ];
+        args.extend(extra);
+        json(&katoptra(&args))
+    };
+    let dark = spot(&["--rays", "2000", "--set", "mirror.reflectance=0"]);
+    let landed = dark["fates"]["direct"].as_u64().unwrap();
+    assert!(landed > 1000, "{landed}");
+    let d = &dark["classes"]["direct"];
+    assert_eq!(d["rays"].as_u64(), Some(landed));
+    assert_eq!(d["solid_angle_sr"].as_f64(), Some(0.0));
+    assert_eq!(d["solid_angle_se_sr"].as_f64(), Some(0.0));
+    let one = spot(&["--rays", "1"]);
+    assert_eq!(one["classes"]["direct"]["rays"].as_u64(), Some(1));
+    assert!(one["classes"]["direct"]["solid_angle_se_sr"].is_null());
+    let open = spot(&["--rays", "100000"]);
+    let direct = open["classes"]["direct"]["solid_angle_sr"]
+        .as_f64()
+        .unwrap();
+    assert!(open["classes"]["direct"]["solid_angle_upper_95_sr"].is_null());
+    let closed = spot(&["--rays", "2000", "--set", "camera.stop.f_number=110000"]);
+    for class in ["direct", "ghost", "unreflected"] {
+        let c = &closed["classes"][class];
+        assert_eq!(c["rays"].as_u64(), Some(0), "{class}");
+        assert!(c["solid_angle_se_sr"].is_null(), "{class}");
+        let bound = c["solid_angle_upper_95_sr"].as_f64().unwrap();
+        assert!(
+            bound >= direct * (11.0f64 / 110_000.0).powi(2),
+            "{class}: {bound}"
+        );
+    }
+    let out = katoptra(&[
+        "spot",
+        FIG3,
+        "--direction",
+        "20,8",
+        "--distance-mm",
+        "1000",
+        "--rays",
+        "2000",
+        "--set",
+        "mirror.reflectance=0",
+    ]);
+    ok(&out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains(&format!("direct{landed:>16}")), "{text}");
+    assert!(text.contains("carry no light"), "{text}");
+    // The sweep's metrics agree (with their own seeds): the dark rig's rays are counted, its
+    // error is an exact 0,
+    // and the empty ghost class's error is empty with its bound in the notes.
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("r.csv");
+    ok(&katoptra(&[
+        "sweep",
+        FIG3,
+        "--vary",
+        "mirror.reflectance=0,1",
+        "--metric",
+        "spot_rays,collected_solid_angle_se_sr,ghost_collected_solid_angle_se_sr",
+        "--rays",
+        "2000",
+        "--point-dir",
+        "20,8",
+        "--distance-mm",
+        "1000",
+        "-o",
+        csv.to_str().unwrap(),
+    ]));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let dark: Vec<&str> = text
+        .lines()
+        .find(|l| l.starts_with("0,"))
+        .unwrap()
+        .split(',')
+        .collect();
+    assert!(dark[3].parse::<u64>().unwrap() > 1000, "{text}");
+    assert_eq!(dark[4], "0", "{text}");
+    assert_eq!(dark[5], "", "{text}");
+    assert!(dark[7].contains("at 95 % confidence"), "{text}");
+}

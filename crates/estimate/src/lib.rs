@@ -15,4 +15,6 @@ pub mod spot;
 
 pub use film::{Film, Layer, PixelSums, RenderedImage, render};
 pub use footprint::{AngleStats, FootprintClassStats, FootprintStats, footprint_stats};
-pub use spot::{SpotClassStats, SpotStats, spot_class_stats, spot_stats};
+pub use spot::{
+    SpotClassStats, SpotStats, spot_class_stats, spot_stats, unreached_solid_angle_bound_sr,
+};

@@ -10,8 +10,9 @@ pub struct SpotClassStats {
     pub rays: u64,
     /// Collected solid angle (sr) times the path throughput (mirror reflectance).
     pub solid_angle_sr: f64,
-    /// Standard error of the solid angle estimate (sr).
-    pub solid_angle_se_sr: f64,
+    /// Standard error of the solid angle estimate (sr); `None` from fewer than two rays
+    /// traced, where the sample variance is undefined (docs/physics.md#spot-statistics).
+    pub solid_angle_se_sr: Option<f64>,
     /// Weighted centroid `[x, y]`.
     pub centroid_px: [f64; 2],
     /// Standard error of the centroid (px), by the delta method for a ratio estimator
@@ -143,9 +144,11 @@ pub fn class_stats(
     Some(SpotClassStats {
         rays,
         solid_angle_sr: w_sum,
-        solid_angle_se_sr: (w2_sum - w_sum * w_sum / rays_traced.max(1) as f64)
-            .max(0.0)
-            .sqrt(),
+        solid_angle_se_sr: (rays_traced >= 2).then(|| {
+            (w2_sum - w_sum * w_sum / rays_traced as f64)
+                .max(0.0)
+                .sqrt()
+        }),
         centroid_px: [c.x, c.y],
         centroid_se_px: [se2.x.sqrt() / w_sum, se2.y.sqrt() / w_sum],
         rms_px: (sxx + syy).max(0.0).sqrt(),
@@ -154,6 +157,20 @@ pub fn class_stats(
         bbox_px: [lo.x, lo.y, hi.x, hi.y],
         ee50_px: ee(0.5),
         ee80_px: ee(0.8),
+    })
+}
+
+/// The solid angle (sr, times the throughput, at most 1) a class that none of the
+/// `rays_traced` samples reached can still hold, at 95 % confidence: zero hits in `N`
+/// samples put the class's sampling probability below `1 - 0.05^(1/N)` (the one-sided
+/// Clopper-Pearson bound, about `3 / N`: the "rule of three", Hanley and Lippman-Hand,
+/// *JAMA* 249(13), 1983), and its solid angle is at most that probability times the largest
+/// weight `1 / p(omega)` a sample can carry (docs/physics.md#spot-statistics). `None`
+/// without samples.
+pub fn unreached_solid_angle_bound_sr(trace: &SpotTrace) -> Option<f64> {
+    (trace.rays_traced > 0).then(|| {
+        let p_upper = -(0.05f64.ln() / trace.rays_traced as f64).exp_m1();
+        p_upper * trace.region_max_weight_sr
     })
 }
 

@@ -607,6 +607,26 @@ impl ImportanceRegion {
     pub fn is_empty(&self) -> bool {
         self.leaves.is_empty()
     }
+
+    /// The largest weight `1 / p(omega)` a sample can carry (sr), before the division by
+    /// the number of samples: each leaf's weight ([`Self::sample_from`]) at the point of its
+    /// rectangle nearest the chart's centre, where the gnomonic Jacobian
+    /// `(1 + x^2 + y^2)^(-3/2)` is largest. It bounds what a class no sample reached can
+    /// hold (docs/physics.md#spot-statistics, "A class no ray reached").
+    pub fn max_weight(&self) -> f64 {
+        self.leaves
+            .iter()
+            .map(|leaf| {
+                let nearest = Vec2::new(
+                    0.0f64.clamp(leaf.x0, leaf.x1),
+                    0.0f64.clamp(leaf.y0, leaf.y1),
+                );
+                let area = (leaf.x1 - leaf.x0) * (leaf.y1 - leaf.y0);
+                self.importance_total * area * GnomonicChart::jacobian(nearest)
+                    / (leaf.solid_angle_sr * leaf.importance)
+            })
+            .fold(0.0, f64::max)
+    }
 }
 
 /// One ray that reached the sensor.
@@ -628,6 +648,8 @@ pub struct SpotTrace {
     /// Solid angle of the sampled region (sr) and its number of leaves.
     pub region_solid_angle_sr: f64,
     pub region_leaves: usize,
+    /// The region's [`ImportanceRegion::max_weight`] (sr; 0 for an empty region).
+    pub region_max_weight_sr: f64,
     pub counts: FateCounts,
     /// Every ray that landed (direct, ghost, unreflected), in sample order.
     pub hits: Vec<SpotHit>,
@@ -704,6 +726,7 @@ pub fn trace_spot_in(rig: &Rig, region: &ImportanceRegion, rays: u64, seed: u64)
             probe_rays: region.probe_rays,
             region_solid_angle_sr: 0.0,
             region_leaves: 0,
+            region_max_weight_sr: 0.0,
             counts: FateCounts::default(),
             hits: Vec::new(),
         };
@@ -767,6 +790,7 @@ pub fn trace_spot_in(rig: &Rig, region: &ImportanceRegion, rays: u64, seed: u64)
         probe_rays: region.probe_rays,
         region_solid_angle_sr: region.solid_angle_sr,
         region_leaves: region.leaves.len(),
+        region_max_weight_sr: region.max_weight(),
         counts,
         hits,
     }
@@ -780,6 +804,29 @@ mod tests {
     /// cumulative weight exceeds the target), for non-decreasing targets that stay in a leaf
     /// for many samples or skip many leaves, for targets that go back, and for runs of
     /// zero-weight leaves (equal CDF entries) and the CDF's ends.
+    /// A uniform cone of half-angle `t` about the chart's axis is one leaf, the square
+    /// `[-tan t, tan t]^2`, so every weight is `(2 tan t)^2 J(p)`: the largest is at the
+    /// centre, where `J = 1` (closed form), and no sample exceeds it.
+    #[test]
+    fn the_largest_weight_is_the_leafs_at_its_point_nearest_the_axis() {
+        use rand::{RngExt, SeedableRng};
+        let t: f64 = 0.1;
+        let region = ImportanceRegion::uniform_cone(&Vec3::zeros(), &Vec3::z(), t);
+        let closed = (2.0 * t.tan()).powi(2);
+        assert!((region.max_weight() - closed).abs() <= 1e-12 * closed);
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let mut largest: f64 = 0.0;
+        for _ in 0..100_000 {
+            let u = Vec2::new(rng.random::<f64>(), rng.random::<f64>());
+            let (_, w) = region.sample(rng.random::<f64>(), u);
+            assert!(w <= region.max_weight() * (1.0 + 1e-12));
+            largest = largest.max(w);
+        }
+        // 1e5 uniform points of the square: one lies within 0.01 tan t of the centre with
+        // probability 1 - (1 - pi 1e-4 / 4)^1e5 > 0.9996, where J > 1 - 1.5e-6.
+        assert!(largest >= closed * (1.0 - 1e-5), "{largest} vs {closed}");
+    }
+
     #[test]
     fn the_hinted_leaf_search_is_the_bisection() {
         use rand::{RngExt, SeedableRng};

@@ -31,7 +31,7 @@ fn check_spot_class(name: &str, s: &SpotClassStats) {
         name,
         &[
             s.solid_angle_sr,
-            s.solid_angle_se_sr,
+            s.solid_angle_se_sr.unwrap_or(0.0),
             s.centroid_px[0],
             s.centroid_px[1],
             s.centroid_se_px[0],

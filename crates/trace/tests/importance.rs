@@ -157,3 +157,37 @@ fn one_region_serves_every_sensor_distance() {
         b.solid_angle
     );
 }
+
+/// A class no ray reached is bounded by `unreached_solid_angle_bound_sr`, which rests on
+/// every sample's weight being at most the region's `max_weight` (checked here on the
+/// quadtree region of the Figure 3 rig, whose leaves have different densities). At f/110000
+/// (a 27 nm stop radius) the sampled region is about 1e3 times the pupil's bundle, and none
+/// of 2,000 rays lands; the direct solid angle, scaled from f/11 by the pupil's area (a
+/// factor of `(11 / 110000)^2`: the solid angle is proportional to the pupil area for a
+/// pupil this small against the bundle's aberrations), must lie below the bound.
+#[test]
+fn a_class_no_ray_reached_is_below_its_bound() {
+    let w = direction_from_az_el(20f64.to_radians(), 8f64.to_radians()) * 1000.0;
+    let open = common::prototype(6.0, 11.0, 0.0, 10.68);
+    let region = ImportanceRegion::build(&open, &w);
+    let rays = 400_000;
+    let spot = trace_spot_in(&open, &region, rays, 5);
+    let max_w = region.max_weight() / rays as f64;
+    assert!(spot.hits.iter().all(|h| h.weight <= max_w * (1.0 + 1e-12)));
+    let direct: f64 = spot
+        .hits
+        .iter()
+        .filter(|h| h.class == PathClass::Direct)
+        .map(|h| h.weight)
+        .sum();
+    assert!(direct > 0.0);
+    let closed = common::prototype(6.0, 110_000.0, 0.0, 10.68);
+    let tiny = katoptra_trace::trace_spot(&closed, &w, 2000, 1);
+    assert!(tiny.hits.is_empty(), "{} rays landed", tiny.hits.len());
+    let bound = katoptra_estimate::unreached_solid_angle_bound_sr(&tiny).unwrap();
+    let scaled = direct * (11.0f64 / 110_000.0).powi(2);
+    assert!(
+        bound >= scaled,
+        "bound {bound:.3e} sr below {scaled:.3e} sr"
+    );
+}

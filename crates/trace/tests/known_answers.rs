@@ -255,7 +255,7 @@ fn the_farthest_traced_point_obeys_the_inverse_square_law() {
         let s = stats.direct.expect("a direct image");
         (
             s.solid_angle_sr * d * d,
-            s.solid_angle_se_sr * d * d,
+            s.solid_angle_se_sr.unwrap() * d * d,
             s.centroid_px,
             s.centroid_se_px,
         )

@@ -164,7 +164,7 @@ proptest! {
         let stats = spot_stats(&spot, rig.camera.sensor.principal_point_px);
         for s in [&stats.direct, &stats.ghost, &stats.unreflected].into_iter().flatten() {
             prop_assert!(all_finite(&[
-                s.solid_angle_sr, s.solid_angle_se_sr, s.centroid_px[0], s.centroid_px[1],
+                s.solid_angle_sr, s.solid_angle_se_sr.unwrap_or(0.0), s.centroid_px[0], s.centroid_px[1],
                 s.centroid_se_px[0], s.centroid_se_px[1], s.rms_px, s.radial_rms_px,
                 s.tangential_rms_px, s.ee50_px, s.ee80_px,
             ]) && all_finite(&s.bbox_px), "{s:?}");
@@ -226,19 +226,19 @@ proptest! {
         let mut total_se2 = 0.0;
         for s in [&stats.direct, &stats.ghost, &stats.unreflected].into_iter().flatten() {
             total += s.solid_angle_sr;
-            total_se2 += s.solid_angle_se_sr.powi(2);
+            total_se2 += s.solid_angle_se_sr.unwrap().powi(2);
         }
         prop_assert!(total <= pupil_bound + mirror_bound + SIGMAS * total_se2.sqrt(),
             "total {total} vs {pupil_bound} + {mirror_bound}");
         if let Some(u) = &stats.unreflected {
-            prop_assert!(u.solid_angle_sr <= pupil_bound + SIGMAS * u.solid_angle_se_sr,
+            prop_assert!(u.solid_angle_sr <= pupil_bound + SIGMAS * u.solid_angle_se_sr.unwrap(),
                 "unreflected {} vs pupil {pupil_bound}", u.solid_angle_sr);
         }
         if let MirrorShape::Plane(p) = rig.mirror.reference_shape().unwrap() {
             let image = Vec3::new(w.x, w.y, 2.0 * p.distance - w.z);
             let bound = 0.9 * ball_solid_angle(&image, &pc, pr);
             for s in [&stats.direct, &stats.ghost].into_iter().flatten() {
-                prop_assert!(s.solid_angle_sr <= bound + SIGMAS * s.solid_angle_se_sr,
+                prop_assert!(s.solid_angle_sr <= bound + SIGMAS * s.solid_angle_se_sr.unwrap(),
                     "reflected {} vs mirror-image bound {bound}", s.solid_angle_sr);
             }
         }
@@ -311,9 +311,9 @@ proptest! {
         let mean = sum / n;
         let back = area * mean;
         let back_se = area * ((sum2 / n - mean * mean).max(0.0) / (n - 1.0)).sqrt();
-        let tol = SIGMAS * (back_se.powi(2) + fwd.solid_angle_se_sr.powi(2)).sqrt() + 1e-12 * back;
+        let tol = SIGMAS * (back_se.powi(2) + fwd.solid_angle_se_sr.unwrap().powi(2)).sqrt() + 1e-12 * back;
         prop_assert!((fwd.solid_angle_sr - back).abs() <= tol,
-            "forward {} +- {} vs backward {back} +- {back_se}", fwd.solid_angle_sr, fwd.solid_angle_se_sr);
+            "forward {} +- {} vs backward {back} +- {back_se}", fwd.solid_angle_sr, fwd.solid_angle_se_sr.unwrap());
         prop_assert!(fp.counts.rays_of(PathClass::Direct) > 0);
     }
 }
@@ -362,7 +362,7 @@ proptest! {
         if !inside(&da) || !inside(&db) || da.rays < 50 || db.rays < 50 {
             return Ok(());
         }
-        let tol = SIGMAS * (da.solid_angle_se_sr.powi(2) + db.solid_angle_se_sr.powi(2)).sqrt()
+        let tol = SIGMAS * (da.solid_angle_se_sr.unwrap().powi(2) + db.solid_angle_se_sr.unwrap().powi(2)).sqrt()
             + 1e-9 * da.solid_angle_sr;
         prop_assert!((da.solid_angle_sr - db.solid_angle_sr).abs() <= tol,
             "solid angle {} vs {}", da.solid_angle_sr, db.solid_angle_sr);
@@ -412,7 +412,7 @@ fn far_points_keep_flux_near_the_cone_tip() {
             rig.camera.sensor.principal_point_px,
         );
         let g = st.ghost.expect("a ghost image");
-        (g.solid_angle_sr, g.solid_angle_se_sr)
+        (g.solid_angle_sr, g.solid_angle_se_sr.unwrap())
     };
     let (a, sa) = ghost(0.0);
     for gamma in [0.7, 1.4, 2.0] {
