@@ -299,6 +299,15 @@ fn a_world_point_beyond_the_traced_range_is_refused() {
         &["spot", FIG3, "--point-mm", "0,1e13,0"],
         "--point-mm: the world point is 1.000e13 mm",
     );
+    // Its distance is measured without overflow (1e200 mm was "inf mm from the origin").
+    refused_far(
+        &["spot", FIG3, "--point-mm", "1e200,0,0"],
+        "--point-mm: the world point is 1.000e200 mm",
+    );
+    refused_far(
+        &["spot", FIG3, "--point-mm", "1.7e308,1.7e308,0"],
+        "--point-mm: the world point is more than 1e308 mm",
+    );
     refused_far(
         &[
             "compare",

@@ -161,12 +161,20 @@ fn build_camera(cx: &mut Ctx, c: &CameraSpec) -> Option<Camera> {
     // The stop radius.
     let radius = match (c.stop.f_number, c.stop.radius_mm) {
         (Some(n), None) => match (n.is_finite() && n >= 0.5 && f_ok).then(|| f / (2.0 * n)) {
-            // 2N overflows to infinity for N > f64::MAX / 2 (and f / 2N underflows for a
-            // tiny f): a zero-area pupil, which collects nothing (issue #8).
-            Some(r) if !pos(r) => {
+            // Below MIN_STOP_RADIUS_MM (2N overflows to infinity for N > f64::MAX / 2, and
+            // f / 2N underflows to a zero-area pupil, issue #8).
+            Some(r) if !(pos(r) && r >= MIN_STOP_RADIUS_MM) => {
                 cx.err(
                     "camera.stop.f_number",
-                    format!("so large that the stop radius f / (2 N) is {r} mm, got {n}"),
+                    format!(
+                        "so large that the stop radius f / (2 N) is {} mm, below the {} mm \
+                         smallest stop (f = {} mm allows N up to {}), got {}",
+                        num(r),
+                        num(MIN_STOP_RADIUS_MM),
+                        num(f),
+                        num(f / (2.0 * MIN_STOP_RADIUS_MM)),
+                        num(n)
+                    ),
                 );
                 None
             }

@@ -54,7 +54,10 @@ pub struct CameraSpec {
     /// the lens centre, measured toward the camera (mm): the lens centre sits at system
     /// `z = -lens_center_from_viewpoint_mm`. 0 puts the lens centre at the viewpoint; `f`
     /// puts the front focal point there. The lens plane must not lie beyond the mirror's
-    /// nearest point.
+    /// nearest point. At most 1e12 mm either way, the farthest traced world point
+    /// (`katoptra_trace::MAX_POINT_DISTANCE_MM`): at 1e155 mm a hyperboloid's viewpoint
+    /// check squared it to infinity.
+    #[schemars(range(min = -1e12, max = 1e12))]
     pub lens_center_from_viewpoint_mm: f64,
 }
 
@@ -87,18 +90,26 @@ pub enum StopPosition {
     Offset,
 }
 
+/// The smallest stop radius, 1e-9 mm (1 pm). It is far below any physical stop (at f = 6
+/// mm it is f/3e9, whose Airy radius `1.22 lambda N` at 550 nm is 2 km), and keeps the
+/// pupil's quantities finite: its area `pi a^2` and the squares of the lens's ray slopes
+/// underflowed from radii near 1e-154 mm (f/1e200 printed `working f/inf`), while f64 still
+/// resolves points of a 1e-9 mm stop at the lens to 1e-7 of its radius.
+pub const MIN_STOP_RADIUS_MM: f64 = 1e-9;
+
 /// The aperture stop: a circular opening of its own, separate from the lens rim.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StopSpec {
-    /// f-number `N`: the stop radius is `f / (2 N)`. Give exactly one of `f_number` and
-    /// `radius_mm`.
+    /// f-number `N`: the stop radius is `f / (2 N)`, at least 1e-9 mm
+    /// (`MIN_STOP_RADIUS_MM`). Give exactly one of `f_number` and `radius_mm`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schemars(range(min = 0.5))]
     pub f_number: Option<f64>,
-    /// Stop radius (mm). Give exactly one of `f_number` and `radius_mm`.
+    /// Stop radius (mm), at least 1e-9 mm (`MIN_STOP_RADIUS_MM`). Give exactly one of `f_number`
+    /// and `radius_mm`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0))]
+    #[schemars(range(min = 1e-9))]
     pub radius_mm: Option<f64>,
     /// Stop position. A stop behind the lens must lie between the lens and the sensor; a
     /// stop must not be larger than the lens clear radius.

@@ -43,10 +43,11 @@ fn hyperboloid_with_k_within_round_off_of_two_is_an_error() {
 
 #[test]
 fn zero_area_pupils_are_errors() {
-    // A stop radius of zero (or less) is a schema error; an f-number so large that
-    // f / (2 N) is not a positive number (it overflows to a zero radius) is an error on
-    // camera.stop.f_number.
-    for r in [0.0, -1.0] {
+    // A stop radius below MIN_STOP_RADIUS_MM (1e-9 mm) is a schema error; an f-number so
+    // large that f / (2 N) is below it (or overflows to a zero radius) is an error on
+    // camera.stop.f_number. f/1e300 loaded, and `check` printed its working f-number as
+    // f/inf.
+    for r in [0.0, -1.0, 1e-10, 1e-300] {
         let mut v = base();
         put(
             &mut v,
@@ -56,7 +57,7 @@ fn zero_area_pupils_are_errors() {
         let e = errors_of(&v, &[]);
         assert!(e.contains("camera.stop.radius_mm"), "r {r}: {e}");
     }
-    for n in [1e308, f64::MAX] {
+    for n in [1e300, 1e308, f64::MAX, 6.0 / (2.0 * 1e-9) * 1.000001] {
         let mut v = base();
         put(&mut v, "/camera/stop/f_number", json!(n));
         let e = errors_of(&v, &[]);
@@ -65,12 +66,26 @@ fn zero_area_pupils_are_errors() {
     }
     let e = errors_of(&base(), &["camera.stop.f_number=1e308"]);
     assert!(e.contains("camera.stop.f_number"), "{e}");
-    // A tiny but positive radius is a valid (if useless) pupil; tracing it is covered by
-    // crates/trace/tests/edge_cases.rs::zero_area_pupil_gives_counted_fates_and_an_empty_spot.
+    // At the limit (f = 6 mm: f/3e9) the pupil is valid, and its working f-number is
+    // finite: s_i / (2 a) for the stop at the lens (docs/physics.md, "Stop and pupils").
     let mut v = base();
-    put(&mut v, "/camera/stop/f_number", json!(1e300));
+    put(&mut v, "/camera/stop/f_number", json!(6.0 / (2.0 * 1e-9)));
     let scene = load_value(&v, &[]).unwrap();
-    assert!(scene.rig.camera.stop.radius_mm > 0.0);
+    let stop = scene.rig.camera.stop.radius_mm;
+    assert!((stop - 1e-9).abs() <= 1e-24, "{stop}");
+    let s_i = scene.rig.camera.sensor.distance_mm;
+    let working = scene.rig.camera.working_f_number();
+    assert!(
+        (working / (s_i / (2.0 * stop)) - 1.0).abs() < 1e-9,
+        "{working}"
+    );
+    let mut v = base();
+    put(
+        &mut v,
+        "/camera/stop",
+        json!({ "radius_mm": 1e-9, "position": "lens" }),
+    );
+    assert!(load_value(&v, &[]).is_ok());
 }
 
 /// The smallest system z of a surface of revolution `z(r)`, `r` in `[0, r_max]`, placed by
@@ -261,4 +276,18 @@ fn radiances_beyond_what_a_float32_layer_holds_are_errors() {
             && e.contains("brightest channel (1.7014118346046923e38) times the scale (1)"),
         "{e}"
     );
+}
+
+/// The lens is at most 1e12 mm from the viewpoint, the farthest traced world point: at
+/// 1e155 mm `check` reported a hyperboloid's viewpoint as "inf mm from the far focus".
+#[test]
+fn a_lens_beyond_the_traced_range_is_an_error() {
+    for d in [1e155, -1.0001e12] {
+        let e = errors_of(
+            &hyperboloid(11.0),
+            &[&format!("camera.lens_center_from_viewpoint_mm={d}")],
+        );
+        assert!(e.contains("camera.lens_center_from_viewpoint_mm"), "{e}");
+        assert!(e.contains("must be in [-1e12, 1e12]"), "{e}");
+    }
 }

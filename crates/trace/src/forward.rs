@@ -698,13 +698,30 @@ pub const MAX_POINT_DISTANCE_MM: f64 = 1e12;
 /// [`MAX_POINT_DISTANCE_MM`] from the origin (by more than round-off, so that a direction
 /// times the limit passes).
 pub fn point_distance_problem(point: &Vec3) -> Option<String> {
-    let d = point.norm();
-    (d > MAX_POINT_DISTANCE_MM * (1.0 + 1e-12)).then(|| {
+    // The norm scaled by the largest component, so that its squares cannot overflow (a
+    // point at 1e200 mm was "inf mm from the origin"); only components near f64::MAX make
+    // the distance itself infinite.
+    let largest = point.amax();
+    let d = if largest > 0.0 {
+        largest * (point / largest).norm()
+    } else {
+        point.norm()
+    };
+    (d.is_nan() || d > MAX_POINT_DISTANCE_MM * (1.0 + 1e-12)).then(|| {
+        let how_far = if d.is_finite() {
+            format!("{d:.3e} mm")
+        } else {
+            "more than 1e308 mm".to_string()
+        };
+        let step = if d.is_finite() {
+            format!(" to steps of {:.1e} mm", d * f64::EPSILON / 2.0)
+        } else {
+            String::new()
+        };
         format!(
-            "the world point is {d:.3e} mm from the origin, beyond the {MAX_POINT_DISTANCE_MM:.0e} \
-             mm from which a spot is traced: f64 directions place its rays at the rig to steps \
-             of {:.1e} mm (docs/physics.md#forward-sampling, \"Range\")",
-            d * f64::EPSILON / 2.0
+            "the world point is {how_far} from the origin, beyond the \
+             {MAX_POINT_DISTANCE_MM:.0e} mm from which a spot is traced: f64 directions place \
+             its rays at the rig{step} (docs/physics.md#forward-sampling, \"Range\")"
         )
     })
 }
