@@ -52,6 +52,14 @@ fn article(word: &str) -> &'static str {
 /// The least `k - 2` a hyperboloid may have (see the check in `mirror_shape`).
 const HYPERBOLOID_MIN_K_MINUS_2: f64 = 1e-9;
 
+/// `v` at unit length, divided by its largest component first so that the squares cannot
+/// underflow or overflow (a plane's normal `[-1e-300, 0, 0]` was "zero", and `[1e300, 0,
+/// 0]` too); `None` for a zero vector (the schema has made every component finite).
+fn unit(v: Vec3) -> Option<Vec3> {
+    let largest = v.amax();
+    (largest > 0.0 && largest.is_finite()).then(|| (v / largest).normalize())
+}
+
 fn pos(x: f64) -> bool {
     x.is_finite() && x > 0.0
 }
@@ -1096,17 +1104,17 @@ fn build_object(cx: &mut Ctx, path: &str, i: usize, o: &ObjectSpec) -> Option<Wo
             pattern,
         } => {
             let pattern = build_pattern(cx, &format!("{path}.pattern"), pattern);
-            let n = Vec3::from(*normal);
-            let u = Vec3::from(*up);
+            let (n, u) = (unit(Vec3::from(*normal)), unit(Vec3::from(*up)));
             let c = Vec3::from(*center_mm);
             let mut ok = true;
-            if !(n.norm() > 0.0 && n.norm().is_finite()) {
+            let (n, u) = (n.unwrap_or_default(), u.unwrap_or_default());
+            if n == Vec3::zeros() {
                 cx.err(format!("{path}.normal"), "must not be zero");
                 ok = false;
-            } else if !(u.norm() > 0.0 && u.norm().is_finite()) {
+            } else if u == Vec3::zeros() {
                 cx.err(format!("{path}.up"), "must not be zero");
                 ok = false;
-            } else if n.normalize().cross(&u.normalize()).norm() < 1e-6 {
+            } else if n.cross(&u).norm() < 1e-6 {
                 cx.err(format!("{path}.up"), "must not be parallel to the normal");
                 ok = false;
             } else if n.dot(&c) > 0.0 {

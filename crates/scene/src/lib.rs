@@ -90,7 +90,10 @@ pub fn load_scene(path: &Path, overrides: &[String]) -> Result<LoadedScene, Scen
         }
     };
     let base_dir = path.parent().unwrap_or(Path::new("."));
-    let mut scene = load(&text, base_dir, overrides, &shown, None)?;
+    // A UTF-8 byte-order mark, which some editors write, is not JSON but means nothing
+    // (RFC 8259 sec. 8.1 lets a parser ignore it); it was "expected value at line 1 column 1".
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
+    let mut scene = load(text, base_dir, overrides, &shown, None)?;
     scene.source = Some(path.to_path_buf());
     Ok(scene)
 }
@@ -136,6 +139,7 @@ fn load(
     if let Err(e) = apply_overrides(&mut value, overrides) {
         errors.extend(e);
     }
+    integral_numbers_as_integers(&mut value);
     let structural = schema::structural_errors(&value);
     // Unknown fields and wrongly typed values are set aside (in a copy) so that the meaning
     // of the rest can still be checked in the same run; array elements are never removed,
@@ -211,6 +215,33 @@ fn load(
         warnings: b.warnings,
         inputs: b.inputs,
     })
+}
+
+/// Writes every number with an integral value that an `f64` holds exactly (`|x| <= 2^53`,
+/// not `-0`) as an integer: JSON Schema counts `1e8` as an integer (2020-12 validation, sec.
+/// 6.1.1), but serde would refuse it for a count (`run.rays=1e8` was "invalid type: floating
+/// point `100000000.0`, expected u64"). Real-valued fields read the integer as the same
+/// `f64`.
+fn integral_numbers_as_integers(v: &mut Value) {
+    const EXACT: f64 = 9_007_199_254_740_992.0; // 2^53
+    match v {
+        Value::Number(n) if n.is_f64() => {
+            if let Some(x) = n.as_f64()
+                && x.fract() == 0.0
+                && x.abs() <= EXACT
+                && !(x == 0.0 && x.is_sign_negative())
+            {
+                *v = if x < 0.0 {
+                    Value::from(x as i64)
+                } else {
+                    Value::from(x as u64)
+                };
+            }
+        }
+        Value::Array(items) => items.iter_mut().for_each(integral_numbers_as_integers),
+        Value::Object(fields) => fields.values_mut().for_each(integral_numbers_as_integers),
+        _ => {}
+    }
 }
 
 /// `a` is `b` or a path above it (`camera` for `camera.sensor.distance_mm`).

@@ -291,3 +291,49 @@ fn a_lens_beyond_the_traced_range_is_an_error() {
         assert!(e.contains("must be in [-1e12, 1e12]"), "{e}");
     }
 }
+
+/// Three spellings a user writes that mean what they say: a count written as `1e8` (JSON
+/// Schema counts it an integer; serde refused it with "invalid type: floating point"), a
+/// file that starts with a UTF-8 byte-order mark (RFC 8259 sec. 8.1; it was "expected value
+/// at line 1 column 1"), and a plane's normal whose length squared underflows or overflows
+/// (`[-1e-300, 0, 0]` was "must not be zero").
+#[test]
+fn integral_exponents_a_byte_order_mark_and_tiny_normals_are_read() {
+    let mut v = base();
+    put(&mut v, "/run/rays", json!(1e8));
+    put(&mut v, "/run/spp", json!(4.0));
+    let scene = load_value(&v, &["run.seed=2e3"]).unwrap();
+    assert_eq!(
+        (scene.run.rays, scene.run.spp, scene.run.seed),
+        (100_000_000, 4, 2000)
+    );
+    // A fraction is still refused, and so is a count beyond what f64 holds exactly.
+    let e = errors_of(&base(), &["run.rays=1.5"]);
+    assert!(e.contains("run.rays"), "{e}");
+    let e = errors_of(&base(), &["run.seed=1e300"]);
+    assert!(e.contains("run.seed"), "{e}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bom.json");
+    let text = format!("\u{feff}{}", serde_json::to_string_pretty(&base()).unwrap());
+    std::fs::write(&path, text).unwrap();
+    katoptra_scene::load_scene(&path, &[]).unwrap();
+
+    for (normal, x) in [([-1e-300, 0.0, 0.0], -1.0), ([1e300, 0.0, 0.0], 1.0)] {
+        let mut v = base();
+        put(
+            &mut v,
+            "/world/objects",
+            json!([{ "shape": "plane", "center_mm": [1000.0, 0.0, 0.0], "normal": normal,
+                     "up": [0.0, 0.0, -1e-300], "width_mm": 100.0, "height_mm": 100.0,
+                     "pattern": { "type": "uniform", "radiance": [1.0, 1.0, 1.0] } }]),
+        );
+        let scene = load_value(&v, &[]).unwrap_or_else(|e| panic!("{normal:?}: {e}"));
+        let katoptra_optics::world::WorldShape::Plane { normal: n, .. } =
+            &scene.world.objects[0].shape
+        else {
+            panic!("not a plane");
+        };
+        assert_eq!(*n, katoptra_optics::Vec3::new(x, 0.0, 0.0), "{normal:?}");
+    }
+}
