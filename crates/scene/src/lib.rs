@@ -29,7 +29,7 @@ pub use docs::{scene_format_markdown, write_scene_format_doc};
 pub use error::{SceneError, SceneErrors};
 pub use mesh_cache::{MESH_CACHE_ENTRIES, MeshCache};
 pub use mesh_io::{MeshFormat, parse_mesh};
-pub use overrides::apply_overrides;
+pub use overrides::{apply_overrides, override_path, override_removes, override_scope};
 pub use schema::json_schema;
 pub use spec::SceneSpec;
 

@@ -72,12 +72,7 @@ fn apply_one(doc: &mut Value, spec: &str) -> Result<(), SceneError> {
     let parsed = if raw.trim() == "null" {
         None
     } else {
-        let json = serde_json::from_str::<Value>(raw).ok();
-        let value = match json {
-            Some(Value::String(s)) => Value::String(s),
-            Some(v) if !expects_string(root, node) => v,
-            _ => Value::String(raw.to_string()),
-        };
+        let value = interpret(root, node, raw);
         let problems = value_errors(node, &value);
         if !problems.is_empty() {
             let message = problems
@@ -102,6 +97,94 @@ fn apply_one(doc: &mut Value, spec: &str) -> Result<(), SceneError> {
         side_effects(doc, &dotted(&segs), parsed.as_ref());
     }
     Ok(())
+}
+
+/// The value `raw` stands for at a field with schema `node` (not `null`): JSON if it parses
+/// as JSON, else the string; for a string field a bare word is always the string.
+fn interpret(root: &Value, node: &Value, raw: &str) -> Value {
+    match serde_json::from_str::<Value>(raw).ok() {
+        Some(Value::String(s)) => Value::String(s),
+        Some(v) if !expects_string(root, node) => v,
+        _ => Value::String(raw.to_string()),
+    }
+}
+
+/// The canonical spelling of an override path (`occluders[00].radius_mm` is
+/// `occluders[0].radius_mm`); `None` when it is malformed.
+pub fn override_path(path: &str) -> Option<String> {
+    parse_dotted(path.trim()).map(|segs| dotted(&segs))
+}
+
+/// The fields that `--set path=value` removes besides setting `path`, when it applies: the
+/// other member of an exclusive pair, the parameters of the other mirror kinds, ... (see
+/// [`apply_overrides`]), as canonical dotted paths. Empty for `null`, for a path that is not
+/// a scene path, and for a value that removes nothing.
+pub fn override_removes(spec: &str) -> Vec<String> {
+    let Some((path, raw)) = spec.split_once('=') else {
+        return Vec::new();
+    };
+    let Some(segs) = parse_dotted(path.trim()) else {
+        return Vec::new();
+    };
+    if raw.trim() == "null" {
+        return Vec::new();
+    }
+    let root = schema_value();
+    let Ok(node) = schema_for_path(root, &segs, &Value::Null) else {
+        return Vec::new();
+    };
+    let value = interpret(root, node, raw);
+    removals(&dotted(&segs), Some(&value))
+        .into_iter()
+        .map(|(parent, key)| {
+            let mut p = parent.join(".");
+            if !p.is_empty() {
+                p.push('.');
+            }
+            p.push_str(key);
+            p
+        })
+        .collect()
+}
+
+/// The part of `doc` that decides what an override at `path` does: along the path, each
+/// object's string fields (a tagged union's tag is one) and each array's length; the node
+/// at `path` itself and everything off the path are left out, and a node of the wrong kind
+/// for the path (a number where the path goes into an object) is `null`. Two documents with
+/// the same scope accept and reject the same values at `path` with the same messages (the
+/// did-you-mean hint of an unknown path aside, which may look further). A malformed path's
+/// scope is `null`.
+pub fn override_scope(doc: &Value, path: &str) -> Value {
+    fn scope(node: &Value, segs: &[Seg]) -> Value {
+        let Some((first, rest)) = segs.split_first() else {
+            return Value::Null;
+        };
+        match (first, node) {
+            (Seg::Key(k), Value::Object(map)) => Value::Object(
+                map.iter()
+                    .filter_map(|(key, v)| {
+                        if key == k {
+                            (!rest.is_empty()).then(|| (key.clone(), scope(v, rest)))
+                        } else {
+                            v.is_string().then(|| (key.clone(), v.clone()))
+                        }
+                    })
+                    .collect(),
+            ),
+            (Seg::Index(j), Value::Array(items)) => Value::Array(
+                items
+                    .iter()
+                    .enumerate()
+                    .map(|(i, v)| if i == *j { scope(v, rest) } else { Value::Null })
+                    .collect(),
+            ),
+            _ => Value::Null,
+        }
+    }
+    match parse_dotted(path.trim()) {
+        Some(segs) => scope(doc, &segs),
+        None => Value::Null,
+    }
 }
 
 /// True when the schema node accepts only strings (so a bare word is a string).
@@ -316,38 +399,53 @@ fn remove(doc: &mut Value, path: &[&str], key: &str) {
     }
 }
 
-fn side_effects(doc: &mut Value, path: &str, value: Option<&Value>) {
+/// What setting `path` (canonical) to `value` removes besides: `(parent path, key)` pairs.
+/// The one list that both [`apply_overrides`] and [`override_removes`] follow.
+fn removals(path: &str, value: Option<&Value>) -> Vec<(&'static [&'static str], &'static str)> {
+    const CAMERA: &[&str] = &["camera"];
+    const SENSOR: &[&str] = &["camera", "sensor"];
+    const STOP: &[&str] = &["camera", "stop"];
+    const MIRROR: &[&str] = &["mirror"];
     match path {
-        "camera.focus_distance_mm" => remove(doc, &["camera", "sensor"], "distance_mm"),
-        "camera.sensor.distance_mm" => remove(doc, &["camera"], "focus_distance_mm"),
-        "camera.stop.f_number" => remove(doc, &["camera", "stop"], "radius_mm"),
-        "camera.stop.radius_mm" => remove(doc, &["camera", "stop"], "f_number"),
+        "camera.focus_distance_mm" => vec![(SENSOR, "distance_mm")],
+        "camera.sensor.distance_mm" => vec![(CAMERA, "focus_distance_mm")],
+        "camera.stop.f_number" => vec![(STOP, "radius_mm")],
+        "camera.stop.radius_mm" => vec![(STOP, "f_number")],
         "camera.stop.position" if value.and_then(Value::as_str) != Some("offset") => {
-            remove(doc, &["camera", "stop"], "offset_mm");
+            vec![(STOP, "offset_mm")]
         }
-        "mirror.kind" => {
-            if let Some(kind) = value
-                .and_then(Value::as_str)
-                .and_then(MirrorKind::from_name)
-            {
+        "mirror.kind" => match value
+            .and_then(Value::as_str)
+            .and_then(MirrorKind::from_name)
+        {
+            Some(kind) => {
                 let keep: Vec<&str> = kind.parameters().iter().map(|(n, _)| *n).collect();
-                for p in MIRROR_KIND_PARAMETERS {
-                    if !keep.contains(&p) {
-                        remove(doc, &["mirror"], p);
-                    }
-                }
+                MIRROR_KIND_PARAMETERS
+                    .into_iter()
+                    .filter(|p| !keep.contains(p))
+                    .map(|p| (MIRROR, p))
+                    .collect()
             }
-        }
+            None => Vec::new(),
+        },
         "mirror.representation" => {
             let r = value.and_then(Value::as_str).unwrap_or_default();
+            let mut out = Vec::new();
             if r != "file" {
-                remove(doc, &["mirror"], "file");
-                remove(doc, &["mirror"], "file_unit_mm");
+                out.push((MIRROR, "file"));
+                out.push((MIRROR, "file_unit_mm"));
             }
             if r == "analytic" {
-                remove(doc, &["mirror"], "mesh");
+                out.push((MIRROR, "mesh"));
             }
+            out
         }
-        _ => {}
+        _ => Vec::new(),
+    }
+}
+
+fn side_effects(doc: &mut Value, path: &str, value: Option<&Value>) {
+    for (parent, key) in removals(path, value) {
+        remove(doc, parent, key);
     }
 }

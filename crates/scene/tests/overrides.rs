@@ -260,3 +260,142 @@ fn non_finite_values_are_refused() {
         "{e}"
     );
 }
+
+#[test]
+fn override_removes_names_what_each_override_removes() {
+    use katoptra_scene::override_removes;
+    let r = |s: &str| override_removes(s);
+    assert_eq!(
+        r("camera.focus_distance_mm=500"),
+        ["camera.sensor.distance_mm"]
+    );
+    assert_eq!(
+        r("camera.sensor.distance_mm=11"),
+        ["camera.focus_distance_mm"]
+    );
+    assert_eq!(r("camera.stop.f_number=8"), ["camera.stop.radius_mm"]);
+    assert_eq!(r("camera.stop.radius_mm=0.2"), ["camera.stop.f_number"]);
+    assert_eq!(r("camera.stop.position=lens"), ["camera.stop.offset_mm"]);
+    assert!(r("camera.stop.position=offset").is_empty());
+    assert!(r("camera.stop.f_number=null").is_empty());
+    assert!(r("camera.lens.focal_length_mm=8").is_empty());
+    assert!(r("camera.stop.f_numbr=8").is_empty());
+    assert_eq!(
+        r("mirror.representation=analytic"),
+        ["mirror.file", "mirror.file_unit_mm", "mirror.mesh"]
+    );
+    assert!(r("mirror.representation=file").is_empty());
+    let paraboloid = r("mirror.kind=paraboloid");
+    assert!(paraboloid.contains(&"mirror.apex_angle_deg".to_string()));
+    assert!(!paraboloid.contains(&"mirror.focal_length_mm".to_string()));
+    // What it names is what the override removes.
+    let mut v = base();
+    put(&mut v, "/camera/stop/radius_mm", json!(0.2));
+    put(&mut v, "/camera/focus_distance_mm", json!(500));
+    for spec in [
+        "camera.stop.f_number=8",
+        "camera.stop.radius_mm=0.2",
+        "camera.focus_distance_mm=400",
+        "camera.sensor.distance_mm=11",
+        "mirror.kind=paraboloid",
+    ] {
+        let mut after = v.clone();
+        apply_overrides(&mut after, &[spec.to_string()]).unwrap();
+        for removed in override_removes(spec) {
+            let pointer = format!("/{}", removed.replace('.', "/"));
+            assert!(after.pointer(&pointer).is_none(), "{spec}: {removed}");
+        }
+    }
+}
+
+/// Documents with the same `override_scope` for a path get the same result from every
+/// override at that path; the scope tells apart what does decide it.
+#[test]
+fn an_overrides_scope_decides_what_it_does() {
+    use katoptra_scene::override_scope;
+    let with = |pointer: &str, value: serde_json::Value| {
+        let mut v = base();
+        put(&mut v, pointer, value);
+        v
+    };
+    let cylinder = json!({"shape": "cylinder", "radius_mm": 8, "z_min_mm": -30, "z_max_mm": 0});
+    let disk = json!({"shape": "disk", "radius_mm": 8, "z_mm": -30});
+    let mut wide = cylinder.clone();
+    wide["radius_mm"] = json!(12);
+    let docs = [
+        base(),
+        with("/camera/stop/f_number", json!(8)),
+        with("/camera/stop", json!(3)),
+        with("/occluders", json!([])),
+        with("/occluders", json!([cylinder])),
+        with("/occluders", json!([wide])),
+        with("/occluders", json!([disk])),
+        with("/occluders", json!([cylinder, disk])),
+        with("/occluders", json!([wide, disk])),
+    ];
+    let paths = [
+        "occluders[0].radius_mm",
+        "occluders[0].z_mm",
+        "occluders[1].z_mm",
+        "occluders[0]",
+        "occluders[1]",
+        "camera.stop.f_number",
+        "camera.stop.position",
+        "mirror.height_mm",
+    ];
+    let values = [
+        "5",
+        "-1",
+        "lens",
+        "null",
+        r#"{"shape": "disk", "radius_mm": 2, "z_mm": 1}"#,
+    ];
+    let mut shared = 0;
+    for path in paths {
+        for (i, a) in docs.iter().enumerate() {
+            for b in &docs[i + 1..] {
+                if override_scope(a, path) != override_scope(b, path) {
+                    continue;
+                }
+                shared += 1;
+                for value in values {
+                    let spec = vec![format!("{path}={value}")];
+                    let result = |d: &serde_json::Value| {
+                        let mut d = d.clone();
+                        apply_overrides(&mut d, &spec)
+                            .map_err(|e| e.iter().map(|e| e.to_string()).collect::<Vec<_>>())
+                    };
+                    assert_eq!(result(a), result(b), "{path}={value}");
+                }
+            }
+        }
+    }
+    assert!(shared > 20, "{shared}");
+    // What decides it is kept: the array's length, the element's tag, the containers.
+    let scope = |d: &serde_json::Value, p: &str| override_scope(d, p);
+    assert_ne!(
+        scope(&docs[3], "occluders[0].radius_mm"),
+        scope(&docs[4], "occluders[0].radius_mm")
+    );
+    assert_ne!(
+        scope(&docs[4], "occluders[0].z_mm"),
+        scope(&docs[6], "occluders[0].z_mm")
+    );
+    assert_ne!(
+        scope(&docs[4], "occluders[1]"),
+        scope(&docs[7], "occluders[1]")
+    );
+    assert_ne!(
+        scope(&docs[0], "camera.stop.f_number"),
+        scope(&docs[2], "camera.stop.f_number")
+    );
+    // ... and the values beside it are not.
+    assert_eq!(
+        scope(&docs[4], "occluders[0].z_mm"),
+        scope(&docs[5], "occluders[0].z_mm")
+    );
+    assert_eq!(
+        scope(&docs[0], "camera.stop.position"),
+        scope(&docs[1], "camera.stop.position")
+    );
+}
