@@ -643,10 +643,152 @@ pub fn canonical_command(input: &SweepInput) -> String {
         .join(" ")
 }
 
+/// An axis's path in canonical spelling (as given when it is not a scene path).
+fn canonical(axis: &Axis) -> String {
+    match axis.target {
+        AxisTarget::Scene => {
+            katoptra_scene::override_path(&axis.path).unwrap_or_else(|| axis.path.clone())
+        }
+        AxisTarget::Probe(_) => axis.path.clone(),
+    }
+}
+
+/// True when the canonical path `inner` is `outer` or inside it (`occluders[0].radius_mm`
+/// is inside `occluders[0]` and `occluders`, not inside `occluders[0].r`). Everything is
+/// inside the empty path (the scene).
+fn within(inner: &str, outer: &str) -> bool {
+    outer.is_empty()
+        || inner == outer
+        || inner
+            .strip_prefix(outer)
+            .is_some_and(|rest| rest.starts_with(['.', '[']))
+}
+
+/// The canonical path of the object or array that holds `path` (empty at the top level).
+fn parent_path(path: &str) -> &str {
+    path.rfind(['.', '[']).map_or("", |i| &path[..i])
+}
+
+/// Most documents one axis's values are checked against ([`axis_value_problems`]).
+const MAX_CONTEXTS: usize = 64;
+
+/// A document that an axis's values are applied to at some grid points, and the earlier
+/// axes' values (`path=value`) that made it differ for this axis.
+struct Context {
+    doc: Value,
+    label: Vec<String>,
+}
+
+/// The scenes that `axis`'s values meet at the grid points: `base` (the file with the
+/// `--set` overrides) with a value of every earlier axis applied, first to last, as the
+/// points are built. Only what decides an override at `axis`'s path matters
+/// ([`katoptra_scene::override_scope`]), so one document is kept for each distinct scope,
+/// and only earlier axes that can change it are applied: those whose path's parent holds
+/// `axis`'s path (an axis elsewhere changes nothing along it; the fields an override
+/// removes are beside it). A value that an earlier axis rejects is left out (it is that
+/// axis's problem). At most [`MAX_CONTEXTS`]: beyond that, points whose override fails
+/// become error rows.
+fn contexts(base: &Value, earlier: &[Axis], axis: &Axis) -> Vec<Context> {
+    let path = canonical(axis);
+    let key = |d: &Value| katoptra_scene::override_scope(d, &path).to_string();
+    let mut out = vec![Context {
+        doc: base.clone(),
+        label: Vec::new(),
+    }];
+    for a in earlier {
+        if a.target != AxisTarget::Scene || !within(&path, parent_path(&canonical(a))) {
+            continue;
+        }
+        let mut next: Vec<Context> = Vec::new();
+        let mut keys = std::collections::HashSet::new();
+        for c in &out {
+            let before = key(&c.doc);
+            for v in &a.values {
+                let spec = format!("{}={}", a.path, v.text());
+                let mut doc = c.doc.clone();
+                if katoptra_scene::apply_overrides(&mut doc, std::slice::from_ref(&spec)).is_err() {
+                    continue;
+                }
+                let k = key(&doc);
+                if next.len() < MAX_CONTEXTS && !keys.contains(&k) {
+                    let mut label = c.label.clone();
+                    if k != before {
+                        label.push(spec);
+                    }
+                    keys.insert(k);
+                    next.push(Context { doc, label });
+                }
+            }
+        }
+        out = next;
+    }
+    out
+}
+
+/// The problems of a scene axis's values: each value must apply (as `--set` would apply it)
+/// to the scene it meets at every grid point ([`contexts`]). An unknown path is reported
+/// once; a rejected value once, with the first scene that rejects it (naming the earlier
+/// axes' values that lead there when other points accept it); three values at most, then
+/// how many more.
+fn axis_value_problems(base: &Value, earlier: &[Axis], axis: &Axis) -> Vec<String> {
+    let contexts = contexts(base, earlier, axis);
+    let mut seen: Vec<String> = Vec::new();
+    let mut bad_values = 0usize;
+    for value in &axis.values {
+        let text = value.text();
+        let spec = [format!("{}={text}", axis.path)];
+        let mut first: Option<(Vec<katoptra_scene::SceneError>, &Context)> = None;
+        let mut failed = 0usize;
+        for c in &contexts {
+            let mut copy = c.doc.clone();
+            if let Err(errors) = katoptra_scene::apply_overrides(&mut copy, &spec) {
+                failed += 1;
+                first.get_or_insert((errors, c));
+            }
+        }
+        let Some((errors, context)) = first else {
+            continue;
+        };
+        let place = if failed < contexts.len() && !context.label.is_empty() {
+            format!(" (where --vary {})", context.label.join(", --vary "))
+        } else {
+            String::new()
+        };
+        let mut rejected = false;
+        for e in errors {
+            let unknown = e.message.starts_with("unknown scene path")
+                || e.message.starts_with("malformed path");
+            let msg = if unknown {
+                format!("--vary {}: {}{place}", axis.path, e.message)
+            } else {
+                rejected = true;
+                format!("--vary {}: value {text}: {}{place}", axis.path, e.message)
+            };
+            if unknown && seen.iter().any(|s| s == &msg) {
+                continue;
+            }
+            if !unknown && bad_values >= 3 {
+                continue;
+            }
+            seen.push(msg);
+        }
+        bad_values += usize::from(rejected);
+    }
+    if bad_values > 3 {
+        seen.push(format!(
+            "--vary {}: {} more value(s) rejected",
+            axis.path,
+            bad_values - 3
+        ));
+    }
+    seen
+}
+
 /// Checks a sweep before anything runs: the scene file is readable JSON, every `--set`
 /// applies, every `--vary` is well formed, names a scene path (or a probe path) and every one
-/// of its values is accepted for that path (as `--set` would accept it), the metrics exist,
-/// and the probes the metrics need are given. Every problem is returned at once, each naming
+/// of its values is accepted for that path (as `--set` would accept it) in the scene it meets
+/// at the grid points, after the `--set` overrides and the earlier axes ([`contexts`]), the
+/// metrics exist, and the probes the metrics need are given. Every problem is returned at once, each naming
 /// its flag. A grid point whose *scene* turns out invalid (a sensor closer than f) is not a
 /// problem here: it becomes an error row.
 pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
@@ -699,42 +841,11 @@ pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
         }
     }
     if let Some(doc) = &base {
-        for axis in axes.iter().filter(|a| a.target == AxisTarget::Scene) {
-            let mut seen: Vec<String> = Vec::new();
-            let mut bad_values = 0usize;
-            for value in &axis.values {
-                let mut copy = doc.clone();
-                let text = value.text();
-                if let Err(errors) =
-                    katoptra_scene::apply_overrides(&mut copy, &[format!("{}={text}", axis.path)])
-                {
-                    for e in errors {
-                        let unknown = e.message.starts_with("unknown scene path")
-                            || e.message.starts_with("malformed path");
-                        let msg = if unknown {
-                            format!("--vary {}: {}", axis.path, e.message)
-                        } else {
-                            bad_values += 1;
-                            format!("--vary {}: value {text}: {}", axis.path, e.message)
-                        };
-                        if unknown && seen.iter().any(|s| s == &msg) {
-                            continue;
-                        }
-                        if !unknown && bad_values > 3 {
-                            continue;
-                        }
-                        seen.push(msg);
-                    }
-                }
+        for (k, axis) in axes.iter().enumerate() {
+            if axis.target != AxisTarget::Scene {
+                continue;
             }
-            if bad_values > 3 {
-                seen.push(format!(
-                    "--vary {}: {} more value(s) rejected",
-                    axis.path,
-                    bad_values - 3
-                ));
-            }
-            problems.extend(seen);
+            problems.extend(axis_value_problems(doc, &axes[..k], axis));
             if input.set.iter().any(|s| {
                 s.split_once('=')
                     .is_some_and(|(p, _)| p.trim() == axis.path)

@@ -926,3 +926,84 @@ fn a_points_count_that_disagrees_with_the_grid_is_refused_before_anything_is_bui
         )],
     );
 }
+
+const DISK: &str = r#"{"shape":"disk","z_mm":100,"radius_mm":5}"#;
+
+/// The JSON rows of a sweep file.
+fn json_rows(path: &Path) -> Vec<serde_json::Value> {
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    v["rows"].as_array().unwrap().clone()
+}
+
+/// Each grid point applies the axes first to last, so an axis's values are checked against
+/// the scene the earlier axes make: a field of an occluder that the first axis adds is
+/// accepted (it was refused as "occluders has 0 elements"), and what is wrong is still all
+/// reported, once each.
+#[test]
+fn an_axis_is_checked_against_the_scene_the_earlier_axes_make() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.json");
+    let disk = format!("occluders[0]={DISK}");
+    let probe = [
+        "--point-dir",
+        "0,0",
+        "--distance-mm",
+        "1000",
+        "--rays",
+        "500",
+    ];
+    let sweep = |vary: &[&str], out: &Path| {
+        let mut args = vec!["sweep", FIG3, "--metric", "spot_rms_px"];
+        args.extend(probe);
+        for v in vary {
+            args.extend(["--vary", v]);
+        }
+        let out = path_str(out);
+        args.extend(["-o", &out]);
+        katoptra(&args)
+    };
+    ok(&sweep(&[&disk, "occluders[0].radius_mm=1:5:2"], &out));
+    let rows = json_rows(&out);
+    assert_eq!(rows.len(), 2);
+    for (r, radius) in rows.iter().zip([1.0, 5.0]) {
+        assert_eq!(r["occluders[0].radius_mm"], radius);
+        assert!(r["error"].is_null(), "{r}");
+        assert!(r["spot_rms_px"].as_f64().unwrap() > 0.0, "{r}");
+    }
+
+    let bad = dir.path().join("bad.json");
+    let o = sweep(
+        &[
+            &disk,
+            "occluders[0].radius_mm=-1,-2,2",
+            "occluders[1].radius_mm=3",
+            "occluders[0].z_min_mm=1,2",
+        ],
+        &bad,
+    );
+    let e = refused(&o, "--vary occluders[0].radius_mm: value -1:");
+    for needle in [
+        "--vary occluders[0].radius_mm: value -2:",
+        "--vary occluders[1].radius_mm: value 3: occluders has 1 element; there is no element 1",
+        "--vary occluders[0].z_min_mm: unknown scene path",
+    ] {
+        assert!(e.contains(needle), "missing {needle:?} in:\n{e}");
+    }
+    assert_eq!(
+        e.matches("occluders[0].z_min_mm: unknown").count(),
+        1,
+        "{e}"
+    );
+    assert!(!e.contains("value 2:"), "{e}");
+    assert!(!bad.exists());
+
+    // Where only some points reject a value, the message says which earlier values lead there.
+    let both = format!("occluders=[],[{DISK}]");
+    let o = sweep(&[&both, "occluders[0].radius_mm=1,2"], &bad);
+    let e = refused(
+        &o,
+        "--vary occluders[0].radius_mm: value 1: occluders has 0 elements; there is no element 0 (where --vary occluders=[])",
+    );
+    assert!(e.contains("value 2:"), "{e}");
+    assert!(!bad.exists());
+}
