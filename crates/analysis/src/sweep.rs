@@ -653,6 +653,11 @@ fn canonical(axis: &Axis) -> String {
     }
 }
 
+/// True when two axes vary the same path (`occluders[00]` is `occluders[0]`).
+fn same_path(a: &Axis, b: &Axis) -> bool {
+    a.path == b.path || (a.target == b.target && canonical(a) == canonical(b))
+}
+
 /// True when the canonical path `inner` is `outer` or inside it (`occluders[0].radius_mm`
 /// is inside `occluders[0]` and `occluders`, not inside `occluders[0].r`). Everything is
 /// inside the empty path (the scene).
@@ -667,6 +672,128 @@ fn within(inner: &str, outer: &str) -> bool {
 /// The canonical path of the object or array that holds `path` (empty at the top level).
 fn parent_path(path: &str) -> &str {
     path.rfind(['.', '[']).map_or("", |i| &path[..i])
+}
+
+/// For each value of a scene axis, the fields its override removes besides its own
+/// ([`katoptra_scene::override_removes`]); nothing for a probe axis.
+fn removed_by_values(axis: &Axis) -> Vec<Vec<String>> {
+    match axis.target {
+        AxisTarget::Scene => axis
+            .values
+            .iter()
+            .map(|v| katoptra_scene::override_removes(&format!("{}={}", axis.path, v.text())))
+            .collect(),
+        AxisTarget::Probe(_) => Vec::new(),
+    }
+}
+
+/// Where the values of `axis` remove the field at the canonical `path` (or one that holds
+/// it), given `removed` ([`removed_by_values`]): "at every grid point (setting X removes Y)"
+/// or "where it is V1, V2 (setting X=V1 removes Y)"; `None` when none of them does.
+fn removal(axis: &Axis, removed: &[Vec<String>], path: &str) -> Option<String> {
+    let mut hits: Vec<String> = Vec::new();
+    let mut what: Option<&str> = None;
+    for (v, fields) in axis.values.iter().zip(removed) {
+        if let Some(r) = fields.iter().find(|r| within(path, r)) {
+            what.get_or_insert(r);
+            hits.push(v.text());
+        }
+    }
+    let what = what?;
+    Some(if hits.len() == axis.values.len() {
+        format!("at every grid point (setting {} removes {what})", axis.path)
+    } else {
+        let more = if hits.len() > 3 {
+            format!(" and {} more", hits.len() - 3)
+        } else {
+            String::new()
+        };
+        format!(
+            "where it is {}{more} (setting {}={} removes {what})",
+            hits[..hits.len().min(3)].join(", "),
+            axis.path,
+            hits[0]
+        )
+    })
+}
+
+/// Scene axes that a later axis undoes: each grid point applies the axes first to last, so
+/// a later axis whose path is an earlier one's or holds it (`occluders[0]` after
+/// `occluders[0].radius_mm`) replaces the earlier one's value, and a later axis that
+/// removes an earlier one's field (an exclusive partner: `camera.sensor.distance_mm` after
+/// `camera.focus_distance_mm`; see [`katoptra_scene::override_removes`]) leaves it out. Rows
+/// would be labelled with the earlier axis's values while its field is not in effect, so
+/// each such pair is a problem. An earlier axis that holds a later one (`occluders[0]`,
+/// then `occluders[0].radius_mm`) is fine: the later one sets a field of the new value.
+/// The same path twice is reported where the axes are parsed.
+fn axis_conflicts(axes: &[Axis], removed: &[Vec<Vec<String>>]) -> Vec<String> {
+    let mut out = Vec::new();
+    let scene = |k: &usize| axes[*k].target == AxisTarget::Scene;
+    for j in (0..axes.len()).filter(scene) {
+        let later = &axes[j];
+        let later_path = canonical(later);
+        for i in (0..j).filter(scene) {
+            let earlier = &axes[i];
+            let earlier_path = canonical(earlier);
+            if earlier_path == later_path {
+                continue;
+            }
+            if within(&earlier_path, &later_path) {
+                out.push(format!(
+                    "--vary {}: replaced by the later --vary {}, which sets all of {} at every grid point, so the {} values would not be in effect; give --vary {} first (an axis inside an earlier one sets a field of its value)",
+                    earlier.path, later.path, later.path, earlier.path, later.path
+                ));
+            } else if let Some(how) = removal(later, &removed[j], &earlier_path) {
+                let fix = if removal(earlier, &removed[i], &later_path).is_some() {
+                    "the two are exclusive: vary one of them".to_string()
+                } else {
+                    format!("give --vary {} first", later.path)
+                };
+                out.push(format!(
+                    "--vary {}: removed by the later --vary {} {how}, so the {} values would not be in effect; {fix}",
+                    earlier.path, later.path, earlier.path
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// `--set` values that an axis replaces or removes at grid points. The `--set` overrides
+/// are applied before the axes, so the axis's value is the one in effect and the rows are
+/// labelled by it: a warning, not a problem.
+fn set_warnings(set: &[String], axes: &[Axis], removed: &[Vec<Vec<String>>]) -> Vec<String> {
+    let mut out = Vec::new();
+    for s in set {
+        let Some(path) = s.split_once('=').map(|(p, _)| p.trim()) else {
+            continue;
+        };
+        let Some(set_path) = katoptra_scene::override_path(path) else {
+            continue;
+        };
+        for (axis, removed) in axes.iter().zip(removed) {
+            if axis.target != AxisTarget::Scene {
+                continue;
+            }
+            let axis_path = canonical(axis);
+            if set_path == axis_path {
+                out.push(format!(
+                    "--set {path}: also varied; the --vary values replace it"
+                ));
+            } else if within(&set_path, &axis_path) {
+                out.push(format!(
+                    "--set {path}: inside the varied {}; the --vary values replace it",
+                    axis.path
+                ));
+            } else if let Some(how) = removal(axis, removed, &set_path) {
+                out.push(format!(
+                    "--set {path}: removed by --vary {} {how}; the --vary values are in effect there",
+                    axis.path
+                ));
+            }
+        }
+    }
+    out
 }
 
 /// Most documents one axis's values are checked against ([`axis_value_problems`]).
@@ -787,8 +914,9 @@ fn axis_value_problems(base: &Value, earlier: &[Axis], axis: &Axis) -> Vec<Strin
 /// Checks a sweep before anything runs: the scene file is readable JSON, every `--set`
 /// applies, every `--vary` is well formed, names a scene path (or a probe path) and every one
 /// of its values is accepted for that path (as `--set` would accept it) in the scene it meets
-/// at the grid points, after the `--set` overrides and the earlier axes ([`contexts`]), the
-/// metrics exist, and the probes the metrics need are given. Every problem is returned at once, each naming
+/// at the grid points, after the `--set` overrides and the earlier axes ([`contexts`]), no
+/// later axis undoes an earlier one ([`axis_conflicts`]), the metrics exist, and the probes
+/// the metrics need are given. Every problem is returned at once, each naming
 /// its flag. A grid point whose *scene* turns out invalid (a sensor closer than f) is not a
 /// problem here: it becomes an error row.
 pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
@@ -828,11 +956,18 @@ pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
     for v in &input.vary {
         match parse_vary(v) {
             Ok(axis) => {
-                if axes.iter().any(|a| a.path == axis.path) {
-                    problems.push(format!(
-                        "--vary {}: given twice; give each path once (a list takes several values: {}=V1,V2)",
-                        axis.path, axis.path
-                    ));
+                if let Some(first) = axes.iter().find(|a| same_path(a, &axis)) {
+                    problems.push(if first.path == axis.path {
+                        format!(
+                            "--vary {}: given twice; give each path once (a list takes several values: {}=V1,V2)",
+                            axis.path, axis.path
+                        )
+                    } else {
+                        format!(
+                            "--vary {}: the same path as --vary {}; give each path once (a list takes several values: {}=V1,V2)",
+                            axis.path, first.path, first.path
+                        )
+                    });
                     continue;
                 }
                 axes.push(axis);
@@ -840,22 +975,19 @@ pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
             Err(e) => problems.push(e),
         }
     }
+    let removed = if axes.len() > 1 || !input.set.is_empty() {
+        axes.iter().map(removed_by_values).collect()
+    } else {
+        vec![Vec::new(); axes.len()]
+    };
+    problems.extend(axis_conflicts(&axes, &removed));
     if let Some(doc) = &base {
         for (k, axis) in axes.iter().enumerate() {
-            if axis.target != AxisTarget::Scene {
-                continue;
-            }
-            problems.extend(axis_value_problems(doc, &axes[..k], axis));
-            if input.set.iter().any(|s| {
-                s.split_once('=')
-                    .is_some_and(|(p, _)| p.trim() == axis.path)
-            }) {
-                warnings.push(format!(
-                    "--set {}: also varied; the --vary values replace it",
-                    axis.path
-                ));
+            if axis.target == AxisTarget::Scene {
+                problems.extend(axis_value_problems(doc, &axes[..k], axis));
             }
         }
+        warnings.extend(set_warnings(&input.set, &axes, &removed));
     }
     for axis in &axes {
         if let AxisTarget::Probe(p) = axis.target {

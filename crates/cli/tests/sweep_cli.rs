@@ -1007,3 +1007,95 @@ fn an_axis_is_checked_against_the_scene_the_earlier_axes_make() {
     assert!(e.contains("value 2:"), "{e}");
     assert!(!bad.exists());
 }
+
+/// A later axis that replaces or removes an earlier one's field would label rows with values
+/// not in effect (focus 100 and 200 were the same rig, sensor distance 9 or 10): refused,
+/// naming both axes and why, all at once; the other order of a field and the object holding
+/// it is fine (above).
+#[test]
+fn an_axis_that_a_later_axis_undoes_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.csv");
+    let disk = format!("occluders[0]={DISK}");
+    let o = katoptra(&[
+        "sweep",
+        FIG3,
+        "--vary",
+        "camera.focus_distance_mm=100,200",
+        "--vary",
+        "camera.sensor.distance_mm=9,10",
+        "--vary",
+        "camera.stop.offset_mm=1,2",
+        "--vary",
+        "camera.stop.position=lens,offset",
+        "--vary",
+        "occluders[0].radius_mm=1,2",
+        "--vary",
+        &disk,
+        "--metric",
+        "spot_rms_px",
+        "--point-dir",
+        "0,0",
+        "--distance-mm",
+        "1000",
+        "--rays",
+        "500",
+        "-o",
+        &path_str(&out),
+    ]);
+    let e = refused(
+        &o,
+        "--vary camera.focus_distance_mm: removed by the later --vary camera.sensor.distance_mm at every grid point (setting camera.sensor.distance_mm removes camera.focus_distance_mm), so the camera.focus_distance_mm values would not be in effect; the two are exclusive: vary one of them",
+    );
+    for needle in [
+        "--vary camera.stop.offset_mm: removed by the later --vary camera.stop.position where it is lens (setting camera.stop.position=lens removes camera.stop.offset_mm), so the camera.stop.offset_mm values would not be in effect; give --vary camera.stop.position first",
+        "--vary occluders[0].radius_mm: replaced by the later --vary occluders[0], which sets all of occluders[0] at every grid point",
+        "give --vary occluders[0] first",
+    ] {
+        assert!(e.contains(needle), "missing {needle:?} in:\n{e}");
+    }
+    assert!(!out.exists());
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
+
+/// `--set` is applied before the axes, so an axis that removes a `--set` value's exclusive
+/// partner (or replaces it) is in effect at every point and labels the rows truly: allowed,
+/// with a warning that the `--set` value is not.
+#[test]
+fn a_set_value_that_an_axis_removes_is_a_warning_and_the_axis_is_in_effect() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.json");
+    let o = katoptra(&[
+        "sweep",
+        FIG3,
+        "--set",
+        "camera.stop.radius_mm=0.2",
+        "--vary",
+        "camera.stop.f_number=8,16",
+        "--metric",
+        "spot_rms_px",
+        "--point-dir",
+        "0,0",
+        "--distance-mm",
+        "1000",
+        "--rays",
+        "2000",
+        "-o",
+        &path_str(&out),
+    ]);
+    ok(&o);
+    assert!(
+        stderr(&o).contains(
+            "warning: --set camera.stop.radius_mm: removed by --vary camera.stop.f_number at every grid point (setting camera.stop.f_number removes camera.stop.radius_mm); the --vary values are in effect there"
+        ),
+        "{}",
+        stderr(&o)
+    );
+    let rows = json_rows(&out);
+    let rms: Vec<f64> = rows
+        .iter()
+        .map(|r| r["spot_rms_px"].as_f64().unwrap())
+        .collect();
+    // The blur of a defocused point is about proportional to 1/N: the f-number is in effect.
+    assert!((rms[0] / rms[1] - 2.0).abs() < 0.2, "{rms:?}");
+}
