@@ -813,8 +813,9 @@ struct Context {
 /// and only earlier axes that can change it are applied: those whose path's parent holds
 /// `axis`'s path (an axis elsewhere changes nothing along it; the fields an override
 /// removes are beside it). A value that an earlier axis rejects is left out (it is that
-/// axis's problem). At most [`MAX_CONTEXTS`]: beyond that, points whose override fails
-/// become error rows.
+/// axis's problem); when it rejects all of them, the document stays as it was, so that this
+/// axis is still checked. At most [`MAX_CONTEXTS`]: beyond that, points whose override
+/// fails become error rows.
 fn contexts(base: &Value, earlier: &[Axis], axis: &Axis) -> Vec<Context> {
     let path = canonical(axis);
     let key = |d: &Value| katoptra_scene::override_scope(d, &path).to_string();
@@ -828,14 +829,16 @@ fn contexts(base: &Value, earlier: &[Axis], axis: &Axis) -> Vec<Context> {
         }
         let mut next: Vec<Context> = Vec::new();
         let mut keys = std::collections::HashSet::new();
-        for c in &out {
+        for c in out {
             let before = key(&c.doc);
+            let mut applied = false;
             for v in &a.values {
                 let spec = format!("{}={}", a.path, v.text());
                 let mut doc = c.doc.clone();
                 if katoptra_scene::apply_overrides(&mut doc, std::slice::from_ref(&spec)).is_err() {
                     continue;
                 }
+                applied = true;
                 let k = key(&doc);
                 if next.len() < MAX_CONTEXTS && !keys.contains(&k) {
                     let mut label = c.label.clone();
@@ -845,6 +848,9 @@ fn contexts(base: &Value, earlier: &[Axis], axis: &Axis) -> Vec<Context> {
                     keys.insert(k);
                     next.push(Context { doc, label });
                 }
+            }
+            if !applied && next.len() < MAX_CONTEXTS && keys.insert(before) {
+                next.push(c);
             }
         }
         out = next;
