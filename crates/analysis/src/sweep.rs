@@ -643,10 +643,286 @@ pub fn canonical_command(input: &SweepInput) -> String {
         .join(" ")
 }
 
+/// An axis's path in canonical spelling (as given when it is not a scene path).
+fn canonical(axis: &Axis) -> String {
+    match axis.target {
+        AxisTarget::Scene => {
+            katoptra_scene::override_path(&axis.path).unwrap_or_else(|| axis.path.clone())
+        }
+        AxisTarget::Probe(_) => axis.path.clone(),
+    }
+}
+
+/// True when two axes vary the same path (`occluders[00]` is `occluders[0]`).
+fn same_path(a: &Axis, b: &Axis) -> bool {
+    a.path == b.path || (a.target == b.target && canonical(a) == canonical(b))
+}
+
+/// True when the canonical path `inner` is `outer` or inside it (`occluders[0].radius_mm`
+/// is inside `occluders[0]` and `occluders`, not inside `occluders[0].r`). Everything is
+/// inside the empty path (the scene).
+fn within(inner: &str, outer: &str) -> bool {
+    outer.is_empty()
+        || inner == outer
+        || inner
+            .strip_prefix(outer)
+            .is_some_and(|rest| rest.starts_with(['.', '[']))
+}
+
+/// The canonical path of the object or array that holds `path` (empty at the top level).
+fn parent_path(path: &str) -> &str {
+    path.rfind(['.', '[']).map_or("", |i| &path[..i])
+}
+
+/// For each value of a scene axis, the fields its override removes besides its own
+/// ([`katoptra_scene::override_removes`]); nothing for a probe axis.
+fn removed_by_values(axis: &Axis) -> Vec<Vec<String>> {
+    match axis.target {
+        AxisTarget::Scene => axis
+            .values
+            .iter()
+            .map(|v| katoptra_scene::override_removes(&format!("{}={}", axis.path, v.text())))
+            .collect(),
+        AxisTarget::Probe(_) => Vec::new(),
+    }
+}
+
+/// Where the values of `axis` remove the field at the canonical `path` (or one that holds
+/// it), given `removed` ([`removed_by_values`]): "at every grid point (setting X removes Y)"
+/// or "where it is V1, V2 (setting X=V1 removes Y)"; `None` when none of them does.
+fn removal(axis: &Axis, removed: &[Vec<String>], path: &str) -> Option<String> {
+    let mut hits: Vec<String> = Vec::new();
+    let mut what: Option<&str> = None;
+    for (v, fields) in axis.values.iter().zip(removed) {
+        if let Some(r) = fields.iter().find(|r| within(path, r)) {
+            what.get_or_insert(r);
+            hits.push(v.text());
+        }
+    }
+    let what = what?;
+    Some(if hits.len() == axis.values.len() {
+        format!("at every grid point (setting {} removes {what})", axis.path)
+    } else {
+        let more = if hits.len() > 3 {
+            format!(" and {} more", hits.len() - 3)
+        } else {
+            String::new()
+        };
+        format!(
+            "where it is {}{more} (setting {}={} removes {what})",
+            hits[..hits.len().min(3)].join(", "),
+            axis.path,
+            hits[0]
+        )
+    })
+}
+
+/// Scene axes that a later axis undoes: each grid point applies the axes first to last, so
+/// a later axis whose path is an earlier one's or holds it (`occluders[0]` after
+/// `occluders[0].radius_mm`) replaces the earlier one's value, and a later axis that
+/// removes an earlier one's field (an exclusive partner: `camera.sensor.distance_mm` after
+/// `camera.focus_distance_mm`; see [`katoptra_scene::override_removes`]) leaves it out. Rows
+/// would be labelled with the earlier axis's values while its field is not in effect, so
+/// each such pair is a problem. An earlier axis that holds a later one (`occluders[0]`,
+/// then `occluders[0].radius_mm`) is fine: the later one sets a field of the new value.
+/// The same path twice is reported where the axes are parsed.
+fn axis_conflicts(axes: &[Axis], removed: &[Vec<Vec<String>>]) -> Vec<String> {
+    let mut out = Vec::new();
+    let scene = |k: &usize| axes[*k].target == AxisTarget::Scene;
+    for j in (0..axes.len()).filter(scene) {
+        let later = &axes[j];
+        let later_path = canonical(later);
+        for i in (0..j).filter(scene) {
+            let earlier = &axes[i];
+            let earlier_path = canonical(earlier);
+            if earlier_path == later_path {
+                continue;
+            }
+            if within(&earlier_path, &later_path) {
+                out.push(format!(
+                    "--vary {}: replaced by the later --vary {}, which sets all of {} at every grid point, so the {} values would not be in effect; give --vary {} first (an axis inside an earlier one sets a field of its value)",
+                    earlier.path, later.path, later.path, earlier.path, later.path
+                ));
+            } else if let Some(how) = removal(later, &removed[j], &earlier_path) {
+                let fix = if removal(earlier, &removed[i], &later_path).is_some() {
+                    "the two are exclusive: vary one of them".to_string()
+                } else {
+                    format!("give --vary {} first", later.path)
+                };
+                out.push(format!(
+                    "--vary {}: removed by the later --vary {} {how}, so the {} values would not be in effect; {fix}",
+                    earlier.path, later.path, earlier.path
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// `--set` values that an axis replaces or removes at grid points. The `--set` overrides
+/// are applied before the axes, so the axis's value is the one in effect and the rows are
+/// labelled by it: a warning, not a problem.
+fn set_warnings(set: &[String], axes: &[Axis], removed: &[Vec<Vec<String>>]) -> Vec<String> {
+    let mut out = Vec::new();
+    for s in set {
+        let Some(path) = s.split_once('=').map(|(p, _)| p.trim()) else {
+            continue;
+        };
+        let Some(set_path) = katoptra_scene::override_path(path) else {
+            continue;
+        };
+        for (axis, removed) in axes.iter().zip(removed) {
+            if axis.target != AxisTarget::Scene {
+                continue;
+            }
+            let axis_path = canonical(axis);
+            if set_path == axis_path {
+                out.push(format!(
+                    "--set {path}: also varied; the --vary values replace it"
+                ));
+            } else if within(&set_path, &axis_path) {
+                out.push(format!(
+                    "--set {path}: inside the varied {}; the --vary values replace it",
+                    axis.path
+                ));
+            } else if let Some(how) = removal(axis, removed, &set_path) {
+                out.push(format!(
+                    "--set {path}: removed by --vary {} {how}; the --vary values are in effect there",
+                    axis.path
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// Most documents one axis's values are checked against ([`axis_value_problems`]).
+const MAX_CONTEXTS: usize = 64;
+
+/// A document that an axis's values are applied to at some grid points, and the earlier
+/// axes' values (`path=value`) that made it differ for this axis.
+struct Context {
+    doc: Value,
+    label: Vec<String>,
+}
+
+/// The scenes that `axis`'s values meet at the grid points: `base` (the file with the
+/// `--set` overrides) with a value of every earlier axis applied, first to last, as the
+/// points are built. Only what decides an override at `axis`'s path matters
+/// ([`katoptra_scene::override_scope`]), so one document is kept for each distinct scope,
+/// and only earlier axes that can change it are applied: those whose path's parent holds
+/// `axis`'s path (an axis elsewhere changes nothing along it; the fields an override
+/// removes are beside it). A value that an earlier axis rejects is left out (it is that
+/// axis's problem); when it rejects all of them, the document stays as it was, so that this
+/// axis is still checked. At most [`MAX_CONTEXTS`]: beyond that, points whose override
+/// fails become error rows.
+fn contexts(base: &Value, earlier: &[Axis], axis: &Axis) -> Vec<Context> {
+    let path = canonical(axis);
+    let key = |d: &Value| katoptra_scene::override_scope(d, &path).to_string();
+    let mut out = vec![Context {
+        doc: base.clone(),
+        label: Vec::new(),
+    }];
+    for a in earlier {
+        if a.target != AxisTarget::Scene || !within(&path, parent_path(&canonical(a))) {
+            continue;
+        }
+        let mut next: Vec<Context> = Vec::new();
+        let mut keys = std::collections::HashSet::new();
+        for c in out {
+            let before = key(&c.doc);
+            let mut applied = false;
+            for v in &a.values {
+                let spec = format!("{}={}", a.path, v.text());
+                let mut doc = c.doc.clone();
+                if katoptra_scene::apply_overrides(&mut doc, std::slice::from_ref(&spec)).is_err() {
+                    continue;
+                }
+                applied = true;
+                let k = key(&doc);
+                if next.len() < MAX_CONTEXTS && !keys.contains(&k) {
+                    let mut label = c.label.clone();
+                    if k != before {
+                        label.push(spec);
+                    }
+                    keys.insert(k);
+                    next.push(Context { doc, label });
+                }
+            }
+            if !applied && next.len() < MAX_CONTEXTS && keys.insert(before) {
+                next.push(c);
+            }
+        }
+        out = next;
+    }
+    out
+}
+
+/// The problems of a scene axis's values: each value must apply (as `--set` would apply it)
+/// to the scene it meets at every grid point ([`contexts`]). An unknown path is reported
+/// once; a rejected value once, with the first scene that rejects it (naming the earlier
+/// axes' values that lead there when other points accept it); three values at most, then
+/// how many more.
+fn axis_value_problems(base: &Value, earlier: &[Axis], axis: &Axis) -> Vec<String> {
+    let contexts = contexts(base, earlier, axis);
+    let mut seen: Vec<String> = Vec::new();
+    let mut bad_values = 0usize;
+    for value in &axis.values {
+        let text = value.text();
+        let spec = [format!("{}={text}", axis.path)];
+        let mut first: Option<(Vec<katoptra_scene::SceneError>, &Context)> = None;
+        let mut failed = 0usize;
+        for c in &contexts {
+            let mut copy = c.doc.clone();
+            if let Err(errors) = katoptra_scene::apply_overrides(&mut copy, &spec) {
+                failed += 1;
+                first.get_or_insert((errors, c));
+            }
+        }
+        let Some((errors, context)) = first else {
+            continue;
+        };
+        let place = if failed < contexts.len() && !context.label.is_empty() {
+            format!(" (where --vary {})", context.label.join(", --vary "))
+        } else {
+            String::new()
+        };
+        let mut rejected = false;
+        for e in errors {
+            let unknown = e.message.starts_with("unknown scene path")
+                || e.message.starts_with("malformed path");
+            let msg = if unknown {
+                format!("--vary {}: {}{place}", axis.path, e.message)
+            } else {
+                rejected = true;
+                format!("--vary {}: value {text}: {}{place}", axis.path, e.message)
+            };
+            if unknown && seen.iter().any(|s| s == &msg) {
+                continue;
+            }
+            if !unknown && bad_values >= 3 {
+                continue;
+            }
+            seen.push(msg);
+        }
+        bad_values += usize::from(rejected);
+    }
+    if bad_values > 3 {
+        seen.push(format!(
+            "--vary {}: {} more value(s) rejected",
+            axis.path,
+            bad_values - 3
+        ));
+    }
+    seen
+}
+
 /// Checks a sweep before anything runs: the scene file is readable JSON, every `--set`
 /// applies, every `--vary` is well formed, names a scene path (or a probe path) and every one
-/// of its values is accepted for that path (as `--set` would accept it), the metrics exist,
-/// and the probes the metrics need are given. Every problem is returned at once, each naming
+/// of its values is accepted for that path (as `--set` would accept it) in the scene it meets
+/// at the grid points, after the `--set` overrides and the earlier axes ([`contexts`]), no
+/// later axis undoes an earlier one ([`axis_conflicts`]), the metrics exist, and the probes
+/// the metrics need are given. Every problem is returned at once, each naming
 /// its flag. A grid point whose *scene* turns out invalid (a sensor closer than f) is not a
 /// problem here: it becomes an error row.
 pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
@@ -686,11 +962,18 @@ pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
     for v in &input.vary {
         match parse_vary(v) {
             Ok(axis) => {
-                if axes.iter().any(|a| a.path == axis.path) {
-                    problems.push(format!(
-                        "--vary {}: given twice; give each path once (a list takes several values: {}=V1,V2)",
-                        axis.path, axis.path
-                    ));
+                if let Some(first) = axes.iter().find(|a| same_path(a, &axis)) {
+                    problems.push(if first.path == axis.path {
+                        format!(
+                            "--vary {}: given twice; give each path once (a list takes several values: {}=V1,V2)",
+                            axis.path, axis.path
+                        )
+                    } else {
+                        format!(
+                            "--vary {}: the same path as --vary {}; give each path once (a list takes several values: {}=V1,V2)",
+                            axis.path, first.path, first.path
+                        )
+                    });
                     continue;
                 }
                 axes.push(axis);
@@ -698,53 +981,19 @@ pub fn prepare(input: &SweepInput) -> Result<Sweep, Vec<String>> {
             Err(e) => problems.push(e),
         }
     }
+    let removed = if axes.len() > 1 || !input.set.is_empty() {
+        axes.iter().map(removed_by_values).collect()
+    } else {
+        vec![Vec::new(); axes.len()]
+    };
+    problems.extend(axis_conflicts(&axes, &removed));
     if let Some(doc) = &base {
-        for axis in axes.iter().filter(|a| a.target == AxisTarget::Scene) {
-            let mut seen: Vec<String> = Vec::new();
-            let mut bad_values = 0usize;
-            for value in &axis.values {
-                let mut copy = doc.clone();
-                let text = value.text();
-                if let Err(errors) =
-                    katoptra_scene::apply_overrides(&mut copy, &[format!("{}={text}", axis.path)])
-                {
-                    for e in errors {
-                        let unknown = e.message.starts_with("unknown scene path")
-                            || e.message.starts_with("malformed path");
-                        let msg = if unknown {
-                            format!("--vary {}: {}", axis.path, e.message)
-                        } else {
-                            bad_values += 1;
-                            format!("--vary {}: value {text}: {}", axis.path, e.message)
-                        };
-                        if unknown && seen.iter().any(|s| s == &msg) {
-                            continue;
-                        }
-                        if !unknown && bad_values > 3 {
-                            continue;
-                        }
-                        seen.push(msg);
-                    }
-                }
-            }
-            if bad_values > 3 {
-                seen.push(format!(
-                    "--vary {}: {} more value(s) rejected",
-                    axis.path,
-                    bad_values - 3
-                ));
-            }
-            problems.extend(seen);
-            if input.set.iter().any(|s| {
-                s.split_once('=')
-                    .is_some_and(|(p, _)| p.trim() == axis.path)
-            }) {
-                warnings.push(format!(
-                    "--set {}: also varied; the --vary values replace it",
-                    axis.path
-                ));
+        for (k, axis) in axes.iter().enumerate() {
+            if axis.target == AxisTarget::Scene {
+                problems.extend(axis_value_problems(doc, &axes[..k], axis));
             }
         }
+        warnings.extend(set_warnings(&input.set, &axes, &removed));
     }
     for axis in &axes {
         if let AxisTarget::Probe(p) = axis.target {

@@ -926,3 +926,176 @@ fn a_points_count_that_disagrees_with_the_grid_is_refused_before_anything_is_bui
         )],
     );
 }
+
+const DISK: &str = r#"{"shape":"disk","z_mm":100,"radius_mm":5}"#;
+
+/// The JSON rows of a sweep file.
+fn json_rows(path: &Path) -> Vec<serde_json::Value> {
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    v["rows"].as_array().unwrap().clone()
+}
+
+/// Each grid point applies the axes first to last, so an axis's values are checked against
+/// the scene the earlier axes make: a field of an occluder that the first axis adds is
+/// accepted (it was refused as "occluders has 0 elements"), and what is wrong is still all
+/// reported, once each.
+#[test]
+fn an_axis_is_checked_against_the_scene_the_earlier_axes_make() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.json");
+    let disk = format!("occluders[0]={DISK}");
+    let probe = [
+        "--point-dir",
+        "0,0",
+        "--distance-mm",
+        "1000",
+        "--rays",
+        "500",
+    ];
+    let sweep = |vary: &[&str], out: &Path| {
+        let mut args = vec!["sweep", FIG3, "--metric", "spot_rms_px"];
+        args.extend(probe);
+        for v in vary {
+            args.extend(["--vary", v]);
+        }
+        let out = path_str(out);
+        args.extend(["-o", &out]);
+        katoptra(&args)
+    };
+    ok(&sweep(&[&disk, "occluders[0].radius_mm=1:5:2"], &out));
+    let rows = json_rows(&out);
+    assert_eq!(rows.len(), 2);
+    for (r, radius) in rows.iter().zip([1.0, 5.0]) {
+        assert_eq!(r["occluders[0].radius_mm"], radius);
+        assert!(r["error"].is_null(), "{r}");
+        assert!(r["spot_rms_px"].as_f64().unwrap() > 0.0, "{r}");
+    }
+
+    let bad = dir.path().join("bad.json");
+    let o = sweep(
+        &[
+            &disk,
+            "occluders[0].radius_mm=-1,-2,2",
+            "occluders[1].radius_mm=3",
+            "occluders[0].z_min_mm=1,2",
+        ],
+        &bad,
+    );
+    let e = refused(&o, "--vary occluders[0].radius_mm: value -1:");
+    for needle in [
+        "--vary occluders[0].radius_mm: value -2:",
+        "--vary occluders[1].radius_mm: value 3: occluders has 1 element; there is no element 1",
+        "--vary occluders[0].z_min_mm: unknown scene path",
+    ] {
+        assert!(e.contains(needle), "missing {needle:?} in:\n{e}");
+    }
+    assert_eq!(
+        e.matches("occluders[0].z_min_mm: unknown").count(),
+        1,
+        "{e}"
+    );
+    assert!(!e.contains("value 2:"), "{e}");
+    assert!(!bad.exists());
+
+    // Where only some points reject a value, the message says which earlier values lead there.
+    let both = format!("occluders=[],[{DISK}]");
+    let o = sweep(&[&both, "occluders[0].radius_mm=1,2"], &bad);
+    let e = refused(
+        &o,
+        "--vary occluders[0].radius_mm: value 1: occluders has 0 elements; there is no element 0 (where --vary occluders=[])",
+    );
+    assert!(e.contains("value 2:"), "{e}");
+    assert!(!bad.exists());
+}
+
+/// A later axis that replaces or removes an earlier one's field would label rows with values
+/// not in effect (focus 100 and 200 were the same rig, sensor distance 9 or 10): refused,
+/// naming both axes and why, all at once; the other order of a field and the object holding
+/// it is fine (above).
+#[test]
+fn an_axis_that_a_later_axis_undoes_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.csv");
+    let disk = format!("occluders[0]={DISK}");
+    let o = katoptra(&[
+        "sweep",
+        FIG3,
+        "--vary",
+        "camera.focus_distance_mm=100,200",
+        "--vary",
+        "camera.sensor.distance_mm=9,10",
+        "--vary",
+        "camera.stop.offset_mm=1,2",
+        "--vary",
+        "camera.stop.position=lens,offset",
+        "--vary",
+        "occluders[0].radius_mm=1,2",
+        "--vary",
+        &disk,
+        "--metric",
+        "spot_rms_px",
+        "--point-dir",
+        "0,0",
+        "--distance-mm",
+        "1000",
+        "--rays",
+        "500",
+        "-o",
+        &path_str(&out),
+    ]);
+    let e = refused(
+        &o,
+        "--vary camera.focus_distance_mm: removed by the later --vary camera.sensor.distance_mm at every grid point (setting camera.sensor.distance_mm removes camera.focus_distance_mm), so the camera.focus_distance_mm values would not be in effect; the two are exclusive: vary one of them",
+    );
+    for needle in [
+        "--vary camera.stop.offset_mm: removed by the later --vary camera.stop.position where it is lens (setting camera.stop.position=lens removes camera.stop.offset_mm), so the camera.stop.offset_mm values would not be in effect; give --vary camera.stop.position first",
+        "--vary occluders[0].radius_mm: replaced by the later --vary occluders[0], which sets all of occluders[0] at every grid point",
+        "give --vary occluders[0] first",
+    ] {
+        assert!(e.contains(needle), "missing {needle:?} in:\n{e}");
+    }
+    assert!(!out.exists());
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
+
+/// `--set` is applied before the axes, so an axis that removes a `--set` value's exclusive
+/// partner (or replaces it) is in effect at every point and labels the rows truly: allowed,
+/// with a warning that the `--set` value is not.
+#[test]
+fn a_set_value_that_an_axis_removes_is_a_warning_and_the_axis_is_in_effect() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.json");
+    let o = katoptra(&[
+        "sweep",
+        FIG3,
+        "--set",
+        "camera.stop.radius_mm=0.2",
+        "--vary",
+        "camera.stop.f_number=8,16",
+        "--metric",
+        "spot_rms_px",
+        "--point-dir",
+        "0,0",
+        "--distance-mm",
+        "1000",
+        "--rays",
+        "2000",
+        "-o",
+        &path_str(&out),
+    ]);
+    ok(&o);
+    assert!(
+        stderr(&o).contains(
+            "warning: --set camera.stop.radius_mm: removed by --vary camera.stop.f_number at every grid point (setting camera.stop.f_number removes camera.stop.radius_mm); the --vary values are in effect there"
+        ),
+        "{}",
+        stderr(&o)
+    );
+    let rows = json_rows(&out);
+    let rms: Vec<f64> = rows
+        .iter()
+        .map(|r| r["spot_rms_px"].as_f64().unwrap())
+        .collect();
+    // The blur of a defocused point is about proportional to 1/N: the f-number is in effect.
+    assert!((rms[0] / rms[1] - 2.0).abs() < 0.2, "{rms:?}");
+}
