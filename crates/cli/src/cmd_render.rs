@@ -117,7 +117,8 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
         }
     };
     if let Some(scene) = scene.as_ref() {
-        let mut p = Problems::default();
+        // Not `Problems::default()`, which would repeat the global flags' problems.
+        let mut p = Problems(Vec::new());
         let inputs: Vec<(String, &Path)> = scene
             .inputs
             .iter()
