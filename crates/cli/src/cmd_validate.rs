@@ -1,7 +1,7 @@
 //! `katoptra validate [SCENE...] -o DIR [--quick] [--seed S]`: the validation report.
 
 use crate::Failure;
-use crate::args::{Problems, bundled_scenes_dir, scene_not_found};
+use crate::args::{Problems, bundled_scenes_dir, output_dir_problem, scene_not_found};
 use katoptra_analysis::studies::Settings;
 use katoptra_analysis::validate::{Rigs, run, scenes_dir_of};
 use katoptra_output::report::{ReportMeta, write_report};
@@ -47,21 +47,50 @@ pub fn run_cmd(args: ValidateArgs) -> Result<(), Failure> {
             (PathBuf::new(), PathBuf::new())
         }
     };
+    let mut found = true;
     for s in [&fig2, &fig3] {
-        if !s.as_os_str().is_empty() && !s.is_file() {
+        if s.as_os_str().is_empty() {
+            found = false;
+        } else if !s.is_file() {
             p.push("SCENE", scene_not_found(s, bundled));
+            found = false;
         }
     }
-    if !p.0.is_empty() {
-        return Err(Failure::Input(p.0));
+    // Every problem at once: the flags', the output directory's and the scenes' (a bad
+    // --seed hid the others, and an unwritable -o was found only after the studies had
+    // run).
+    if let Some(problem) = output_dir_problem(&args.output) {
+        p.0.push(problem);
     }
+    if found {
+        // The studies load the scenes as they run; loaded here too, their problems join
+        // the others.
+        for s in [&fig2, &fig3] {
+            if let Err(errors) = katoptra_scene::load_scene(s, &[]) {
+                p.0.extend(errors.0.iter().map(|e| format!("{}: {e}", s.display())));
+            }
+        }
+    }
+    let rigs = if found {
+        match Rigs::new(&fig2, &fig3, &scenes_dir_of(&fig3)) {
+            Ok(rigs) => Some(rigs),
+            Err(e) => {
+                p.0.push(e.to_string());
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let rigs = match rigs {
+        Some(rigs) if p.0.is_empty() => rigs,
+        _ => return Err(Failure::Input(p.0)),
+    };
     let settings = if args.quick {
         Settings::quick(seed)
     } else {
         Settings::full(seed)
     };
-    let rigs = Rigs::new(&fig2, &fig3, &scenes_dir_of(&fig3))
-        .map_err(|e| Failure::Input(vec![e.to_string()]))?;
     let started = std::time::Instant::now();
     let results = run(&rigs, &settings).map_err(|e| Failure::Input(vec![e.to_string()]))?;
     let claims = katoptra_analysis::claims::evaluate(&results);

@@ -930,3 +930,32 @@ fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
     unchanged(&d.join("total.png"), &png);
     assert!(!d.join(katoptra_output::image_out::EXR_FILE_NAME).exists());
 }
+
+/// `validate` reports a bad flag, an unwritable output directory and a broken scene
+/// together, before any study runs: a bad `--seed` hid the others, the scene's problems came
+/// from the first study, and `-o /proc/...` failed only after the studies had run.
+#[test]
+fn validate_reports_every_problem_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, r#"{"camera": 1}"#).unwrap();
+    let out = katoptra(&[
+        "validate",
+        "--quick",
+        "--seed",
+        "x",
+        "-o",
+        "/proc/katoptra-test",
+        bad.to_str().unwrap(),
+        FIG3,
+    ]);
+    let e = refused(&out, "error: 4 problems found; nothing was written:");
+    for needle in [
+        "--seed: expected a non-negative integer",
+        "-o /proc/katoptra-test: cannot be created",
+        "bad.json: camera: expected an object",
+        "bad.json: mirror: required field is missing",
+    ] {
+        assert!(e.contains(needle), "{needle}: {e}");
+    }
+}
