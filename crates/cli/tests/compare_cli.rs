@@ -190,3 +190,26 @@ fn a_rig_whose_omni_image_exceeds_the_memory_is_refused() {
     let out = katoptra(&["compare", p, "-o", os, "--quick", "--hicks-perline"]);
     ok(&out);
 }
+
+/// World points too close for a direct image at any focus are blamed on `--distance-mm`,
+/// with the distance and the elevations sampled; the message named only a rig ("cone,
+/// Figure 2 (lens centre at the tip): no focus setting gives every sampled point a direct
+/// image").
+#[test]
+fn a_distance_too_close_for_an_image_names_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("c");
+    let e = refused(
+        &katoptra(&[
+            "compare",
+            "--quick",
+            "--distance-mm",
+            "1",
+            "-o",
+            out.to_str().unwrap(),
+        ]),
+        "the points 1 mm from the viewpoint (--distance-mm) at elevations",
+    );
+    assert!(e.contains("cone, Figure 2"), "{e}");
+    assert!(!out.exists());
+}

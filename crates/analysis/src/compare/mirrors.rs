@@ -614,7 +614,33 @@ pub fn run(
             })
             .collect();
         let focus = best_focus(&rig_u, &probes, settings.focus_rays).ok_or_else(|| {
-            err("no focus setting gives every sampled point a direct image".into())
+            // A sampled point inside the mirror has no image at any focus: the distance
+            // (`--distance-mm`) is the cause, not the rig.
+            let inside: Vec<String> = probes
+                .iter()
+                .zip(&elevations)
+                .filter(|(probe, _)| scene.rig.mirror.contains(&probe.w))
+                .map(|(_, el)| format!("{el:.1}"))
+                .collect();
+            if inside.is_empty() {
+                let els: Vec<String> = elevations.iter().map(|el| format!("{el:.1}")).collect();
+                err(format!(
+                    "no focus setting gives every sampled world point a direct image: the \
+                     points {} mm from the viewpoint (--distance-mm) at elevations {} deg; a \
+                     point close to the mirror or the camera may have none",
+                    katoptra_scene::num(d),
+                    els.join(", ")
+                ))
+            } else {
+                err(format!(
+                    "--distance-mm {}: the sampled world points at elevations {} deg, {} mm \
+                     from the viewpoint, lie inside the mirror, so no focus setting gives \
+                     them a direct image; give a distance beyond the mirror",
+                    katoptra_scene::num(d),
+                    inside.join(", "),
+                    katoptra_scene::num(d)
+                ))
+            }
         })?;
         let focused = case.with(
             case.name.clone(),
