@@ -495,9 +495,39 @@ pub fn chief_world_ray(rig: &Rig, pixel: Vec2) -> Option<Ray> {
     }
 }
 
+/// Where the radial line from the principal point at image azimuth `phi` crosses the pixel
+/// grid (the outer edges of its border pixels): `[enter, exit]` radii (mm), `None` when it
+/// misses the grid. The slab method (Kay and Kajiya, "Ray tracing complex scenes", SIGGRAPH
+/// 1986): the intersection of the line's intervals between the two vertical and the two
+/// horizontal edges. `enter` is negative when the principal point is inside the grid.
+fn line_on_grid_mm(geometry: &ImageGeometry, phi: f64) -> Option<[f64; 2]> {
+    let (s, c) = phi.sin_cos();
+    let [cx, cy] = geometry.principal_point_px;
+    let [px, py] = geometry.pitch_mm;
+    let slab = |centre: f64, size: u32, pitch: f64, dir: f64| -> Option<[f64; 2]> {
+        let (lo, hi) = (-0.5 - centre, size as f64 - 0.5 - centre);
+        if dir.abs() > 1e-12 {
+            let (a, b) = (lo * pitch / dir, hi * pitch / dir);
+            Some([a.min(b), a.max(b)])
+        } else if lo <= 0.0 && hi >= 0.0 {
+            Some([f64::NEG_INFINITY, f64::INFINITY])
+        } else {
+            None
+        }
+    };
+    let [x0, x1] = slab(cx, geometry.width_px, px, c)?;
+    let [y0, y1] = slab(cy, geometry.height_px, py, s)?;
+    let (enter, exit) = (x0.max(y0), x1.min(y1));
+    (exit > enter.max(0.0)).then_some([enter, exit])
+}
+
 /// The sample pixels: `lines` radial lines from the principal point to the grid edge, at
 /// image azimuths `2 pi k / lines`, and four more through the grid's corners (so the fit
-/// covers every pixel of the grid).
+/// covers every pixel of the grid). A principal point off the grid is sampled only where
+/// each line crosses the grid, from the edge it enters by (a line that misses the grid
+/// gives no sample): the pixels between the principal point and the grid are not on the
+/// image, and sampling them made the work grow with the principal point's distance (at
+/// 1e6 px off the Figure 3 sensor, over 60 s; at 1e7 px an aborted 4.3 GB allocation).
 fn line_pixels(geometry: &ImageGeometry, lines: u32, step_px: f64) -> Vec<(f64, f64, Vec2)> {
     let step_mm = step_px.max(0.05) * geometry.pitch_mm[0].min(geometry.pitch_mm[1]);
     let mut azimuths: Vec<f64> = (0..lines.max(1))
@@ -514,11 +544,26 @@ fn line_pixels(geometry: &ImageGeometry, lines: u32, step_px: f64) -> Vec<(f64, 
         // Just inside the corner, so the line ends on the grid.
         azimuths.push(o.y.atan2(o.x));
     }
+    let [cx, cy] = geometry.principal_point_px;
+    let on_grid = (-0.5..=w - 0.5).contains(&cx) && (-0.5..=h - 0.5).contains(&cy);
     let mut out = Vec::new();
     for phi in azimuths {
-        let r_edge = geometry.edge_radius_mm(phi);
         let (s, c) = phi.sin_cos();
-        let mut r = 0.5 * step_mm;
+        let (mut r, r_edge) = if on_grid {
+            // From half a step out to the edge.
+            (0.5 * step_mm, geometry.edge_radius_mm(phi))
+        } else if let Some([enter, exit]) = line_on_grid_mm(geometry, phi) {
+            // From the entry edge itself (just inside), every step.
+            let first = enter * (1.0 + 1e-9);
+            out.push((
+                first,
+                phi,
+                geometry.pixel_of_offset(Vec2::new(first * c, first * s)),
+            ));
+            (first + step_mm, exit)
+        } else {
+            continue;
+        };
         while r < r_edge {
             out.push((r, phi, geometry.pixel_of_offset(Vec2::new(r * c, r * s))));
             r += step_mm;

@@ -124,6 +124,36 @@ fn fitted_model_reproduces_the_chief_rays_of_the_offset_pupil_rig() {
     assert!(worst < 1e-6, "largest direction error {worst} deg");
 }
 
+/// With the principal point off the sensor grid the fit samples only where its lines cross
+/// the grid: before, it sampled every pixel position from the principal point on, so its work
+/// grew with the principal point's distance (at 1e6 px off, over 60 s in `katoptra unwarp`).
+/// Here the principal point is 432.5 px right of the grid's right edge, level with its middle.
+#[test]
+fn fitted_model_with_the_principal_point_off_the_grid_samples_only_the_grid() {
+    let scene = fig3(&["camera.sensor.principal_point_px=[1200,246]"]);
+    let rig = &scene.rig;
+    let g = ImageGeometry::of_sensor(&rig.camera.sensor);
+    let f = fit_model(rig, &g, &FitOptions::new(7)).expect("a fit");
+    // The nearest grid point is straight left, on the edge x = 767.5 px.
+    let entry_mm = (1200.0 - 767.5) * g.pitch_mm[0];
+    let [r0, r1] = f.radius_range_mm;
+    assert!(
+        r0 >= entry_mm * (1.0 - 1e-6),
+        "r0 {r0} mm, entry {entry_mm} mm"
+    );
+    assert!(
+        r1 <= g.circumscribed_radius_mm() * (1.0 + 1e-9),
+        "r1 {r1} mm, farthest corner {} mm",
+        g.circumscribed_radius_mm()
+    );
+    // Only the lines that cross the grid, each at most the grid's diagonal long, a sample
+    // every 2 px of the smaller pitch.
+    let diagonal_mm = (768.0 * g.pitch_mm[0]).hypot(493.0 * g.pitch_mm[1]);
+    let step_mm = 2.0 * g.pitch_mm[0].min(g.pitch_mm[1]);
+    let bound = 28 * ((diagonal_mm / step_mm) as usize + 2);
+    assert!(f.samples <= bound, "{} samples, bound {bound}", f.samples);
+}
+
 #[test]
 fn fitted_model_of_a_plane_mirror_is_the_closed_form() {
     // A plane mirror z = 20 mm facing the camera (lens 26 mm away, stop at the lens): the
