@@ -463,3 +463,61 @@ fn only_stripe_boundaries_the_panorama_resolves_are_measured() {
         assert!((0.5..1.1).contains(&m), "{t}");
     }
 }
+
+/// The principal point is finite and at most the sensor grid's own size off the grid, named
+/// on `--set` or the scene's JSON path, exit code 2, nothing written: at 1e8 px off the
+/// Figure 3 sensor the fitted model aborted allocating 4.3 GB (and at 1e6 px traced for over
+/// 60 s). At the limit the fit samples only the grid and runs at once.
+#[test]
+fn a_principal_point_far_off_the_sensor_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("omni.png");
+    image::RgbImage::new(96, 62).save(&png).unwrap();
+    let out_png = dir.path().join("view.png");
+    let run = |scene: &str, pp: Option<&str>| {
+        let mut args = vec![
+            "unwarp".to_string(),
+            png.to_str().unwrap().into(),
+            "--scene".into(),
+            scene.into(),
+            "--perspective=0,8,40".into(),
+            "--width".into(),
+            "80".into(),
+            "--model".into(),
+            "fitted".into(),
+            "-o".into(),
+            out_png.to_str().unwrap().into(),
+        ];
+        if let Some(pp) = pp {
+            args.extend([
+                "--set".into(),
+                format!("camera.sensor.principal_point_px={pp}"),
+            ]);
+        }
+        katoptra(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let e = refused(
+        &run(DOTS, Some("[1e8,1e8]")),
+        "--set camera.sensor.principal_point_px: [100000000, 100000000] px is more than the sensor grid's own size (768 x 493 px) off the grid",
+    );
+    assert!(
+        e.contains("within -768.5..1535.5 x -493.5..985.5 px"),
+        "{e}"
+    );
+    assert!(!out_png.exists());
+    // In the scene file, the JSON path alone.
+    let text = std::fs::read_to_string(root().join(DOTS)).unwrap();
+    let mut value: serde_json::Value = serde_json::from_str(&text).unwrap();
+    value["camera"]["sensor"]["principal_point_px"] = serde_json::json!([383.5, -1e6]);
+    let far = dir.path().join("far.json");
+    std::fs::write(&far, serde_json::to_string_pretty(&value).unwrap()).unwrap();
+    let e = refused(
+        &run(far.to_str().unwrap(), None),
+        "\n  camera.sensor.principal_point_px: [383.5, -1000000] px is more than",
+    );
+    assert!(e.contains("1 problem found"), "{e}");
+    assert!(!out_png.exists());
+    // The farthest corner allowed runs.
+    ok(&run(DOTS, Some("[1535.5,985.5]")));
+    assert!(out_png.exists());
+}
