@@ -1144,31 +1144,31 @@ pub fn unwarp(omni: &OmniImage, model: &UnwarpModel, view: &View) -> RgbImage {
 
 /// [`unwarp`], and how many of the view's pixels were sampled from the omni image (the rest
 /// are black: the model is undefined there or the position falls outside the image).
+///
+/// The view is written row by row into one buffer of its final size, 12 bytes a pixel: a
+/// `collect` of the rows' pixels kept every thread's pieces and the joined vector at once,
+/// twice that address space (a 16384 x 16384 view aborted under a 4 GB `ulimit -v` with
+/// "memory allocation of 3221225472 bytes failed" after its 3.2 GB of pieces).
 pub fn unwarp_counted(omni: &OmniImage, model: &UnwarpModel, view: &View) -> (RgbImage, u64) {
     let (w, h) = (view.width(), view.height());
+    let mut image = RgbImage::black(w, h);
     // A count of whole numbers: the same for any order of the additions.
     let covered = AtomicU64::new(0);
-    let pixels: Vec<[f32; 3]> = (0..h)
-        .into_par_iter()
-        .flat_map_iter(|y| {
-            let covered = &covered;
-            (0..w).map(move |x| {
+    image
+        .pixels
+        .par_chunks_mut(w.max(1) as usize)
+        .enumerate()
+        .for_each(|(y, row)| {
+            let mut n = 0;
+            for (x, out) in row.iter_mut().enumerate() {
                 let d = view.direction(Vec2::new(x as f64, y as f64));
-                match model.pixel_of_direction(&d).and_then(|p| omni.sample(p)) {
-                    Some(c) => {
-                        covered.fetch_add(1, Ordering::Relaxed);
-                        c
-                    }
-                    None => [0.0; 3],
+                if let Some(c) = model.pixel_of_direction(&d).and_then(|p| omni.sample(p)) {
+                    *out = c;
+                    n += 1;
                 }
-            })
-        })
-        .collect();
-    let image = RgbImage {
-        width: w,
-        height: h,
-        pixels,
-    };
+            }
+            covered.fetch_add(n, Ordering::Relaxed);
+        });
     (image, covered.into_inner())
 }
 

@@ -3,7 +3,9 @@
 //! (docs/unwarping.md).
 
 use crate::Failure;
-use crate::args::{Problems, bundled_scenes_dir, output_dir_problem, scene_not_found};
+use crate::args::{
+    Problems, bundled_scenes_dir, memory_check, output_dir_problem, scene_not_found,
+};
 use katoptra_analysis::unwarp::{
     FitOptions, ImageGeometry, OmniImage, PaperFocal, PaperModel, RgbImage, UnwarpModel, View,
     fit_model, unwarp_counted,
@@ -85,6 +87,92 @@ fn srgb_to_linear(c: f32) -> f32 {
 
 const MAX_PIXELS: u64 = 1 << 28;
 
+/// `katoptra unwarp`'s peak memory, bytes: `BASE_BYTES` plus the larger of reading the image
+/// ([`ImageHeader::read_bytes_per_px`] a pixel) and making the view (the image's
+/// [`KEPT_BYTES_PER_PX`] and the view's [`VIEW_BYTES_PER_PX`]), each checked with
+/// [`memory_check`] on what sets its size. Measured on the Figure 3 scene with
+/// `/usr/bin/time -v` (maximum resident set) and `/proc/PID/status` (`VmPeak`, the address
+/// space that `ulimit -v` limits), at two sizes each: a 64 x 64 px panorama of 8-bit RGB
+/// noise PNGs of 3840 x 2465 and 7680 x 4930 px (228072 and 893464 kB resident), and 8192 x
+/// 4096 and 8192 x 8192 px panoramas of the larger one (1168248 and 1804776 kB resident,
+/// 1507912 and 2275268 kB of address space). The base is the other commands' (a 64 x 64 px
+/// view of a 768 x 493 px PNG: 66796 kB resident); about 200 MB more of address space
+/// (273272 kB in all) are the threads' stacks and the allocator's arenas, mapped but unused.
+const BASE_BYTES: u64 = 64_000_000;
+
+/// Bytes a pixel of the image while it is read, beyond its decoded samples: the RGB `f32`
+/// copy and the linear pixels (12 each; the decoded samples are freed before the second).
+/// Measured 24.6 bytes a pixel of an 8-bit RGB PNG, and 129.4 of the renderer's `render.exr`
+/// (27 `f32` channels, all kept while the three are copied: 108 + 24 = 132), at `--scale 2`
+/// and `--scale 3` of the Figure 3 sensor.
+const READ_BYTES_PER_PX: u64 = 24;
+
+/// Bytes a pixel of the image kept while the view is made (`f32` RGB).
+const KEPT_BYTES_PER_PX: u64 = 12;
+
+/// Bytes a pixel of the view: its `f32` RGB (12), the 8-bit samples (3) and the PNG's buffer
+/// as it grows (capacity up to twice the file). Measured 19.4 bytes resident and 23.4 of
+/// address space for the noise panoramas (their PNG is 2.2 bytes a pixel); 13.4 of address
+/// space for a uniform one (4096 x 2048 and 8192 x 4096 px), 24.3 before the view was
+/// written in place.
+const VIEW_BYTES_PER_PX: u64 = 24;
+
+/// What an image's header says, before any pixel is decoded.
+struct ImageHeader {
+    width: u32,
+    height: u32,
+    /// Peak bytes a pixel while it is read: [`READ_BYTES_PER_PX`] and the decoded samples
+    /// still held then, the sum over an EXR layer's channels (the reader keeps all of them),
+    /// for other images what their color type has beyond one `f32` RGB copy.
+    read_bytes_per_px: u64,
+}
+
+impl ImageHeader {
+    /// Peak bytes while the image is read.
+    fn read_bytes(&self) -> u64 {
+        let pixels = u64::from(self.width) * u64::from(self.height);
+        BASE_BYTES.saturating_add(pixels.saturating_mul(self.read_bytes_per_px))
+    }
+}
+
+fn size_problem(shown: &str, w: u64, h: u64) -> Option<String> {
+    (w == 0
+        || h == 0
+        || w.saturating_mul(h) > MAX_PIXELS
+        || w > u32::MAX.into()
+        || h > u32::MAX.into())
+    .then(|| format!("{shown}: unusable image size {w} x {h}"))
+}
+
+/// The EXR's first flat layer: its size and the bytes a pixel of all its channels.
+fn exr_header(path: &Path, shown: &str) -> Result<ImageHeader, String> {
+    let meta = exr::meta::MetaData::read_from_file(path, false)
+        .map_err(|e| format!("{shown}: cannot read the EXR: {e}"))?;
+    let header = meta
+        .headers
+        .iter()
+        .find(|h| !h.deep)
+        .ok_or_else(|| format!("{shown}: no flat (non-deep) layer in the EXR"))?;
+    let (w, h) = (
+        header.layer_size.width() as u64,
+        header.layer_size.height() as u64,
+    );
+    if let Some(problem) = size_problem(shown, w, h) {
+        return Err(problem);
+    }
+    let sample_bytes: u64 = header
+        .channels
+        .list
+        .iter()
+        .map(|c| c.sample_type.bytes_per_sample() as u64)
+        .sum();
+    Ok(ImageHeader {
+        width: w as u32,
+        height: h as u32,
+        read_bytes_per_px: sample_bytes + READ_BYTES_PER_PX,
+    })
+}
+
 fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
     use exr::prelude::*;
     let image = read()
@@ -97,8 +185,8 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
         .map_err(|e| format!("{shown}: cannot read the EXR: {e}"))?;
     let layer = &image.layer_data;
     let (w, h) = (layer.size.width(), layer.size.height());
-    if w == 0 || h == 0 || (w as u64).saturating_mul(h as u64) > MAX_PIXELS {
-        return Err(format!("{shown}: unusable image size {w} x {h}"));
+    if let Some(problem) = size_problem(shown, w as u64, h as u64) {
+        return Err(problem);
     }
     let channel = |name: &str| -> Option<Vec<f32>> {
         layer
@@ -122,6 +210,7 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
     let pixels: Vec<[f32; 3]> = (0..w * h)
         .map(|i| std::array::from_fn(|k| rgb[k][i].max(0.0)))
         .collect();
+    drop(rgb);
     let display = image.attributes.display_window;
     let pos = layer.attributes.layer_position;
     let dx = pos.x() as i64 - display.position.x() as i64;
@@ -133,40 +222,64 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
             w, h
         ));
     }
+    let offset = [dx as u32, dy as u32];
     let image = RgbImage::from_pixels(w as u32, h as u32, pixels)
         .ok_or_else(|| format!("{shown}: the image has no pixels"))?;
     Ok(InputImage {
         omni: OmniImage {
             image,
-            offset_px: [dx as u32, dy as u32],
+            offset_px: offset,
         },
         grid_px: [dw as u32, dh as u32],
         exr: true,
     })
 }
 
-fn read_other(path: &Path, shown: &str) -> Result<InputImage, String> {
-    let open = || {
-        image::ImageReader::open(path)
-            .and_then(|r| r.with_guessed_format())
-            .map_err(|e| format!("{shown}: cannot read the image: {e}"))
-    };
-    let (w, h) = open()?
-        .into_dimensions()
+fn open_other(
+    path: &Path,
+    shown: &str,
+) -> Result<image::ImageReader<std::io::BufReader<std::fs::File>>, String> {
+    image::ImageReader::open(path)
+        .and_then(|r| r.with_guessed_format())
+        .map_err(|e| format!("{shown}: cannot read the image: {e}"))
+}
+
+/// Any other image's size and decoded color type, from its header.
+fn other_header(path: &Path, shown: &str) -> Result<ImageHeader, String> {
+    use image::ImageDecoder;
+    let decoder = open_other(path, shown)?
+        .into_decoder()
         .map_err(|e| format!("{shown}: cannot read the image: {e}"))?;
-    if w == 0 || h == 0 || (w as u64) * (h as u64) > MAX_PIXELS {
-        return Err(format!("{shown}: unusable image size {w} x {h}"));
+    let (w, h) = decoder.dimensions();
+    if let Some(problem) = size_problem(shown, w.into(), h.into()) {
+        return Err(problem);
     }
-    let img = open()?
+    // The decoded samples and the `f32` copy, then the two copies.
+    let samples = u64::from(decoder.color_type().bytes_per_pixel());
+    Ok(ImageHeader {
+        width: w,
+        height: h,
+        read_bytes_per_px: samples.saturating_sub(KEPT_BYTES_PER_PX) + READ_BYTES_PER_PX,
+    })
+}
+
+fn read_other(path: &Path, shown: &str) -> Result<InputImage, String> {
+    let img = open_other(path, shown)?
         .decode()
         .map_err(|e| format!("{shown}: cannot read the image: {e}"))?;
+    let (w, h) = (img.width(), img.height());
+    if let Some(problem) = size_problem(shown, w.into(), h.into()) {
+        return Err(problem);
+    }
     use image::DynamicImage as D;
     let linear = matches!(img, D::ImageRgb32F(_) | D::ImageRgba32F(_));
     let rgb = img.to_rgb32f();
-    let pixels = rgb
+    drop(img);
+    let pixels: Vec<[f32; 3]> = rgb
         .pixels()
         .map(|p| if linear { p.0 } else { p.0.map(srgb_to_linear) })
         .collect();
+    drop(rgb);
     let image = RgbImage::from_pixels(w, h, pixels)
         .ok_or_else(|| format!("{shown}: the image has no pixels"))?;
     Ok(InputImage {
@@ -176,7 +289,11 @@ fn read_other(path: &Path, shown: &str) -> Result<InputImage, String> {
     })
 }
 
-fn read_image(path: &Path) -> Result<InputImage, String> {
+/// Reads the image, after its header passes `check` (the memory it needs to read).
+fn read_image(
+    path: &Path,
+    check: impl FnOnce(&str, &ImageHeader) -> Option<String>,
+) -> Result<InputImage, String> {
     let shown = path.display().to_string();
     match std::fs::metadata(path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
@@ -190,6 +307,14 @@ fn read_image(path: &Path) -> Result<InputImage, String> {
         .extension()
         .and_then(|e| e.to_str())
         .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+    let header = if is_exr {
+        exr_header(path, &shown)?
+    } else {
+        other_header(path, &shown)?
+    };
+    if let Some(problem) = check(&shown, &header) {
+        return Err(problem);
+    }
     if is_exr {
         read_exr(path, &shown)
     } else {
@@ -378,7 +503,14 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
     if let Some(problem) = output_problem(&output) {
         p.0.push(problem);
     }
-    let input = match read_image(&args.image) {
+    let input = match read_image(&args.image, |shown, header| {
+        memory_check(
+            shown,
+            &format!("reading a {} x {} px image", header.width, header.height),
+            header.read_bytes(),
+            &format!("about {} bytes a pixel", header.read_bytes_per_px),
+        )
+    }) {
         Ok(i) => Some(i),
         Err(e) => {
             p.0.push(e);
@@ -473,6 +605,34 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
             p.push("--perspective", problem);
         }
     }
+    // The view's memory, now when its size does not depend on the model (a perspective
+    // view, or a panorama of a given height), else once the model is known.
+    let image_px = input.as_ref().map_or(0, |i| {
+        u64::from(i.omni.image.width) * u64::from(i.omni.image.height)
+    });
+    let view_memory = |view: &View| {
+        let flag = match (width.is_some(), height.is_some()) {
+            (true, false) => "--width",
+            (false, true) => "--height",
+            _ => "--width/--height",
+        };
+        let (w, h) = (view.width(), view.height());
+        let view_px = u64::from(w) * u64::from(h);
+        memory_check(
+            flag,
+            &format!("a {w} x {h} px view"),
+            BASE_BYTES
+                .saturating_add(view_px.saturating_mul(VIEW_BYTES_PER_PX))
+                .saturating_add(image_px.saturating_mul(KEPT_BYTES_PER_PX)),
+            &format!(
+                "about {VIEW_BYTES_PER_PX} bytes a pixel, and {KEPT_BYTES_PER_PX} a pixel of the image"
+            ),
+        )
+    };
+    let view_size_known = perspective.is_some() || (args.panorama && height.is_some());
+    if view_size_known && let Some(problem) = view_memory(&make_view([0.0, 1.0])) {
+        p.0.push(problem);
+    }
     if !p.0.is_empty() {
         return Err(Failure::Input(p.0));
     }
@@ -543,6 +703,12 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
                 num(derived.round())
             ));
         }
+    }
+    if !view_size_known
+        && problems.is_empty()
+        && let Some(problem) = view_memory(&view)
+    {
+        problems.push(problem);
     }
     if !problems.is_empty() {
         return Err(Failure::Input(problems));

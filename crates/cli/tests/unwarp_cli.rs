@@ -521,3 +521,101 @@ fn a_principal_point_far_off_the_sensor_is_refused() {
     ok(&run(DOTS, Some("[1535.5,985.5]")));
     assert!(out_png.exists());
 }
+
+fn mem_total_kb() -> u64 {
+    let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap();
+    meminfo
+        .lines()
+        .find_map(|l| l.strip_prefix("MemTotal:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap()
+}
+
+/// Under an address-space limit (`ulimit -v`, here 4 GB) an image or a view too large for it
+/// is an input error on the image or on `--width/--height`, with the estimate, nothing
+/// written: before, a 20000 x 12838 px grey PNG aborted with "memory allocation of
+/// 3081117696 bytes failed", and a 16384 x 16384 px view with "memory allocation of
+/// 3221225472 bytes failed" after 76 s.
+#[cfg(target_os = "linux")]
+#[test]
+fn images_and_views_beyond_the_address_space_limit_are_input_errors() {
+    if mem_total_kb() < 5_000_000 {
+        eprintln!(
+            "skipped: this machine's memory, not the 4 GB address-space limit, is the smaller"
+        );
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    // The Figure 3 sensor's aspect ratio (768 x 493) within 1 %; 8-bit grey, so the decoded
+    // samples (257 MB) are within the image crate's 512 MiB limit.
+    let big = dir.path().join("big.png");
+    {
+        use image::ImageEncoder;
+        use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+        let file = std::io::BufWriter::new(std::fs::File::create(&big).unwrap());
+        let (w, h) = (20000u32, 12838u32);
+        PngEncoder::new_with_quality(file, CompressionType::Fast, FilterType::NoFilter)
+            .write_image(
+                &vec![0u8; (w * h) as usize],
+                w,
+                h,
+                image::ExtendedColorType::L8,
+            )
+            .unwrap();
+    }
+    let small = dir.path().join("small.png");
+    image::RgbImage::new(96, 62).save(&small).unwrap();
+    let out_png = dir.path().join("view.png");
+    let limited = |image: &Path, view: &str| {
+        std::process::Command::new("sh")
+            .arg("-c")
+            .arg(format!(
+                "ulimit -v 4000000 && exec \"$0\" unwarp {} --scene {FIG3} {view} -o {}",
+                image.display(),
+                out_png.display()
+            ))
+            .arg(env!("CARGO_BIN_EXE_katoptra"))
+            .current_dir(root())
+            .output()
+            .expect("run katoptra under sh")
+    };
+    let limit = "more than the 4.1 GB address-space limit (ulimit -v)";
+    for (image, view, needle) in [
+        (
+            &big,
+            "--panorama --width 64 --height 64",
+            format!(
+                "{}: reading a 20000 x 12838 px image needs about 6.2 GB of memory (about 24 bytes a pixel)",
+                big.display()
+            ),
+        ),
+        (
+            &small,
+            "--panorama --width 16384 --height 16384",
+            "--width/--height: a 16384 x 16384 px view needs about 6.5 GB of memory".to_string(),
+        ),
+        (
+            &small,
+            "--perspective 0,8,40 --width 16384 --height 16384",
+            "--width/--height: a 16384 x 16384 px view needs about 6.5 GB of memory".to_string(),
+        ),
+        // Checked once the model gives the panorama's height: 16.701705 deg at 20/16384 deg
+        // a pixel is 13682 px.
+        (
+            &small,
+            "--panorama --width 16384 --azimuth-range=0,20",
+            "--width: a 16384 x 13682 px view needs about 5.4 GB of memory".to_string(),
+        ),
+    ] {
+        let out = limited(image, view);
+        let e = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{view}: {e}");
+        assert!(e.contains(&needle) && e.contains(limit), "{view}: {e}");
+        assert!(e.contains("1 problem found"), "{view}: {e}");
+        assert!(!out_png.exists());
+    }
+    // Within the limit it runs.
+    let out = limited(&small, "--panorama --width 1024 --height 64");
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(out_png.exists());
+}
