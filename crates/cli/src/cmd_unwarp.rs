@@ -173,6 +173,37 @@ fn exr_header(path: &Path, shown: &str) -> Result<ImageHeader, String> {
     })
 }
 
+/// The number of pixels with a non-finite channel, and the first (its index, channel name and
+/// value), as a problem naming the file: an omni image's values are radiances or display
+/// levels, and a NaN or infinity in one is a damaged file (`render` writes none), not a
+/// colour. Before, an EXR's NaN became black (`max(0.0)`) and an infinity white, each counted
+/// as sampled from the image.
+fn non_finite_problem(
+    shown: &str,
+    pixels: &[[f32; 3]],
+    width: u32,
+    offset: [u32; 2],
+    names: [&str; 3],
+) -> Option<String> {
+    let bad = |p: &[f32; 3]| p.iter().any(|c| !c.is_finite());
+    let first = pixels.iter().position(bad)?;
+    let count = pixels.iter().filter(|p| bad(p)).count();
+    let w = width.max(1) as usize;
+    let (x, y) = (first % w, first / w);
+    let (k, v) = pixels[first]
+        .iter()
+        .enumerate()
+        .find(|(_, c)| !c.is_finite())
+        .map_or((0, f32::NAN), |(k, c)| (k, *c));
+    Some(format!(
+        "{shown}: {count} of {} pixels are not finite (NaN or infinite), the first at pixel ({}, {}) ({} = {v}); an omni image must hold finite values",
+        pixels.len(),
+        x as u64 + u64::from(offset[0]),
+        y as u64 + u64::from(offset[1]),
+        names[k]
+    ))
+}
+
 fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
     use exr::prelude::*;
     let image = read()
@@ -196,10 +227,10 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
             .find(|c| c.name.to_string() == name)
             .map(|c| c.sample_data.values_as_f32().collect())
     };
-    let rgb = match (channel("total.R"), channel("total.G"), channel("total.B")) {
-        (Some(r), Some(g), Some(b)) => [r, g, b],
+    let (rgb, names) = match (channel("total.R"), channel("total.G"), channel("total.B")) {
+        (Some(r), Some(g), Some(b)) => ([r, g, b], ["total.R", "total.G", "total.B"]),
         _ => match (channel("R"), channel("G"), channel("B")) {
-            (Some(r), Some(g), Some(b)) => [r, g, b],
+            (Some(r), Some(g), Some(b)) => ([r, g, b], ["R", "G", "B"]),
             _ => {
                 return Err(format!(
                     "{shown}: no total.R/G/B (or R/G/B) channels in the EXR"
@@ -207,8 +238,8 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
             }
         },
     };
-    let pixels: Vec<[f32; 3]> = (0..w * h)
-        .map(|i| std::array::from_fn(|k| rgb[k][i].max(0.0)))
+    let mut pixels: Vec<[f32; 3]> = (0..w * h)
+        .map(|i| std::array::from_fn(|k| rgb[k][i]))
         .collect();
     drop(rgb);
     let display = image.attributes.display_window;
@@ -223,6 +254,12 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
         ));
     }
     let offset = [dx as u32, dy as u32];
+    if let Some(problem) = non_finite_problem(shown, &pixels, w as u32, offset, names) {
+        return Err(problem);
+    }
+    for c in pixels.iter_mut().flatten() {
+        *c = c.max(0.0);
+    }
     let image = RgbImage::from_pixels(w as u32, h as u32, pixels)
         .ok_or_else(|| format!("{shown}: the image has no pixels"))?;
     Ok(InputImage {
@@ -280,6 +317,9 @@ fn read_other(path: &Path, shown: &str) -> Result<InputImage, String> {
         .map(|p| if linear { p.0 } else { p.0.map(srgb_to_linear) })
         .collect();
     drop(rgb);
+    if let Some(problem) = non_finite_problem(shown, &pixels, w, [0, 0], ["R", "G", "B"]) {
+        return Err(problem);
+    }
     let image = RgbImage::from_pixels(w, h, pixels)
         .ok_or_else(|| format!("{shown}: the image has no pixels"))?;
     Ok(InputImage {

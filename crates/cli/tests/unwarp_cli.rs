@@ -522,6 +522,56 @@ fn a_principal_point_far_off_the_sensor_is_refused() {
     assert!(out_png.exists());
 }
 
+/// An image with NaN or infinite pixels is an input error naming the file, the count and the
+/// first pixel, exit code 2, nothing written: before, an EXR's NaN was read as black and an
+/// infinity as white, and the view reported "100.0 %" of its pixels from the omni image.
+#[test]
+fn an_image_with_non_finite_pixels_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let exr = dir.path().join("omni.exr");
+    let mut img = image::Rgb32FImage::from_pixel(96, 62, image::Rgb([0.5, 0.5, 0.5]));
+    img.put_pixel(10, 20, image::Rgb([f32::NAN, 0.5, 0.5]));
+    img.put_pixel(11, 20, image::Rgb([0.5, f32::NAN, 0.5]));
+    img.put_pixel(5, 40, image::Rgb([0.5, 0.5, f32::INFINITY]));
+    img.save(&exr).unwrap();
+    let out_png = dir.path().join("pano.png");
+    let out = katoptra(&[
+        "unwarp",
+        exr.to_str().unwrap(),
+        "--scene",
+        FIG3,
+        "--panorama",
+        "--width",
+        "360",
+        "-o",
+        out_png.to_str().unwrap(),
+    ]);
+    refused(
+        &out,
+        &format!(
+            "{}: 3 of 5952 pixels are not finite (NaN or infinite), the first at pixel (10, 20) (R = NaN)",
+            exr.display()
+        ),
+    );
+    assert!(!out_png.exists());
+    // The same image with finite values unwarps.
+    img.put_pixel(10, 20, image::Rgb([0.5, 0.5, 0.5]));
+    img.put_pixel(11, 20, image::Rgb([0.5, 0.5, 0.5]));
+    img.put_pixel(5, 40, image::Rgb([0.5, 0.5, 0.5]));
+    img.save(&exr).unwrap();
+    ok(&katoptra(&[
+        "unwarp",
+        exr.to_str().unwrap(),
+        "--scene",
+        FIG3,
+        "--panorama",
+        "--width",
+        "360",
+        "-o",
+        out_png.to_str().unwrap(),
+    ]));
+}
+
 fn mem_total_kb() -> u64 {
     let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap();
     meminfo
