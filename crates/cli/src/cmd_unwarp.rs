@@ -640,9 +640,24 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
             }
         }
     };
+    let mut view_too_wide = false;
     if perspective.is_some() {
         for problem in make_view([0.0, 1.0]).problems() {
             p.push("--perspective", problem);
+        }
+        // A width derived from --height at 4:3 within the limit too (--height 16384 made a
+        // 21846 px wide view).
+        if let (None, Some(h)) = (width, height) {
+            let derived = (u64::from(h) * 4).div_ceil(3);
+            if derived > MAX_VIEW_PX {
+                p.push(
+                    "--width",
+                    format!(
+                        "not given, and at --height's {h} px the 4:3 perspective view would be {derived} px wide; at most {MAX_VIEW_PX}: give --width"
+                    ),
+                );
+                view_too_wide = true;
+            }
         }
     }
     // The view's memory, now when its size does not depend on the model (a perspective
@@ -670,7 +685,10 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
         )
     };
     let view_size_known = perspective.is_some() || (args.panorama && height.is_some());
-    if view_size_known && let Some(problem) = view_memory(&make_view([0.0, 1.0])) {
+    if view_size_known
+        && !view_too_wide
+        && let Some(problem) = view_memory(&make_view([0.0, 1.0]))
+    {
         p.0.push(problem);
     }
     if !p.0.is_empty() {

@@ -669,3 +669,35 @@ fn images_and_views_beyond_the_address_space_limit_are_input_errors() {
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
     assert!(out_png.exists());
 }
+
+/// A perspective view's width follows `--height` at 4:3 and is held to the 16384 px limit
+/// like a panorama's derived height: `--height 16384` made a 21846 x 16384 px view.
+#[test]
+fn a_perspective_width_derived_beyond_the_limit_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("omni.png");
+    image::RgbImage::new(96, 62).save(&png).unwrap();
+    let out_png = dir.path().join("view.png");
+    let run = |height: &str| {
+        katoptra(&[
+            "unwarp",
+            png.to_str().unwrap(),
+            "--scene",
+            FIG3,
+            "--perspective=0,8,40",
+            "--height",
+            height,
+            "-o",
+            out_png.to_str().unwrap(),
+        ])
+    };
+    let e = refused(
+        &run("16384"),
+        "--width: not given, and at --height's 16384 px the 4:3 perspective view would be 21846 px wide; at most 16384: give --width",
+    );
+    assert!(e.contains("1 problem found"), "{e}");
+    assert!(!out_png.exists());
+    // Within the limit the width still follows at 4:3.
+    ok(&run("24"));
+    assert_eq!(png_size(&out_png), (32, 24));
+}
