@@ -3,7 +3,9 @@
 //! (docs/unwarping.md).
 
 use crate::Failure;
-use crate::args::{Problems, bundled_scenes_dir, output_dir_problem, scene_not_found};
+use crate::args::{
+    Problems, bundled_scenes_dir, memory_check, output_dir_problem, scene_not_found,
+};
 use katoptra_analysis::unwarp::{
     FitOptions, ImageGeometry, OmniImage, PaperFocal, PaperModel, RgbImage, UnwarpModel, View,
     fit_model, unwarp_counted,
@@ -85,6 +87,123 @@ fn srgb_to_linear(c: f32) -> f32 {
 
 const MAX_PIXELS: u64 = 1 << 28;
 
+/// `katoptra unwarp`'s peak memory, bytes: `BASE_BYTES` plus the larger of reading the image
+/// ([`ImageHeader::read_bytes_per_px`] a pixel) and making the view (the image's
+/// [`KEPT_BYTES_PER_PX`] and the view's [`VIEW_BYTES_PER_PX`]), each checked with
+/// [`memory_check`] on what sets its size. Measured on the Figure 3 scene with
+/// `/usr/bin/time -v` (maximum resident set) and `/proc/PID/status` (`VmPeak`, the address
+/// space that `ulimit -v` limits), at two sizes each: a 64 x 64 px panorama of 8-bit RGB
+/// noise PNGs of 3840 x 2465 and 7680 x 4930 px (228072 and 893464 kB resident), and 8192 x
+/// 4096 and 8192 x 8192 px panoramas of the larger one (1168248 and 1804776 kB resident,
+/// 1507912 and 2275268 kB of address space). The base is the other commands' (a 64 x 64 px
+/// view of a 768 x 493 px PNG: 66796 kB resident); about 200 MB more of address space
+/// (273272 kB in all) are the threads' stacks and the allocator's arenas, mapped but unused.
+const BASE_BYTES: u64 = 64_000_000;
+
+/// Bytes a pixel of the image while it is read, beyond its decoded samples: the RGB `f32`
+/// copy and the linear pixels (12 each; the decoded samples are freed before the second).
+/// Measured 24.6 bytes a pixel of an 8-bit RGB PNG, and 129.4 of the renderer's `render.exr`
+/// (27 `f32` channels, all kept while the three are copied: 108 + 24 = 132), at `--scale 2`
+/// and `--scale 3` of the Figure 3 sensor.
+const READ_BYTES_PER_PX: u64 = 24;
+
+/// Bytes a pixel of the image kept while the view is made (`f32` RGB).
+const KEPT_BYTES_PER_PX: u64 = 12;
+
+/// Bytes a pixel of the view: its `f32` RGB (12), the 8-bit samples (3) and the PNG's buffer
+/// as it grows (capacity up to twice the file). Measured 19.4 bytes resident and 23.4 of
+/// address space for the noise panoramas (their PNG is 2.2 bytes a pixel); 13.4 of address
+/// space for a uniform one (4096 x 2048 and 8192 x 4096 px), 24.3 before the view was
+/// written in place.
+const VIEW_BYTES_PER_PX: u64 = 24;
+
+/// What an image's header says, before any pixel is decoded.
+struct ImageHeader {
+    width: u32,
+    height: u32,
+    /// Peak bytes a pixel while it is read: [`READ_BYTES_PER_PX`] and the decoded samples
+    /// still held then, the sum over an EXR layer's channels (the reader keeps all of them),
+    /// for other images what their color type has beyond one `f32` RGB copy.
+    read_bytes_per_px: u64,
+}
+
+impl ImageHeader {
+    /// Peak bytes while the image is read.
+    fn read_bytes(&self) -> u64 {
+        let pixels = u64::from(self.width) * u64::from(self.height);
+        BASE_BYTES.saturating_add(pixels.saturating_mul(self.read_bytes_per_px))
+    }
+}
+
+fn size_problem(shown: &str, w: u64, h: u64) -> Option<String> {
+    (w == 0
+        || h == 0
+        || w.saturating_mul(h) > MAX_PIXELS
+        || w > u32::MAX.into()
+        || h > u32::MAX.into())
+    .then(|| format!("{shown}: unusable image size {w} x {h}"))
+}
+
+/// The EXR's first flat layer: its size and the bytes a pixel of all its channels.
+fn exr_header(path: &Path, shown: &str) -> Result<ImageHeader, String> {
+    let meta = exr::meta::MetaData::read_from_file(path, false)
+        .map_err(|e| format!("{shown}: cannot read the EXR: {e}"))?;
+    let header = meta
+        .headers
+        .iter()
+        .find(|h| !h.deep)
+        .ok_or_else(|| format!("{shown}: no flat (non-deep) layer in the EXR"))?;
+    let (w, h) = (
+        header.layer_size.width() as u64,
+        header.layer_size.height() as u64,
+    );
+    if let Some(problem) = size_problem(shown, w, h) {
+        return Err(problem);
+    }
+    let sample_bytes: u64 = header
+        .channels
+        .list
+        .iter()
+        .map(|c| c.sample_type.bytes_per_sample() as u64)
+        .sum();
+    Ok(ImageHeader {
+        width: w as u32,
+        height: h as u32,
+        read_bytes_per_px: sample_bytes + READ_BYTES_PER_PX,
+    })
+}
+
+/// The number of pixels with a non-finite channel, and the first (its index, channel name and
+/// value), as a problem naming the file: an omni image's values are radiances or display
+/// levels, and a NaN or infinity in one is a damaged file (`render` writes none), not a
+/// colour. Before, an EXR's NaN became black (`max(0.0)`) and an infinity white, each counted
+/// as sampled from the image.
+fn non_finite_problem(
+    shown: &str,
+    pixels: &[[f32; 3]],
+    width: u32,
+    offset: [u32; 2],
+    names: [&str; 3],
+) -> Option<String> {
+    let bad = |p: &[f32; 3]| p.iter().any(|c| !c.is_finite());
+    let first = pixels.iter().position(bad)?;
+    let count = pixels.iter().filter(|p| bad(p)).count();
+    let w = width.max(1) as usize;
+    let (x, y) = (first % w, first / w);
+    let (k, v) = pixels[first]
+        .iter()
+        .enumerate()
+        .find(|(_, c)| !c.is_finite())
+        .map_or((0, f32::NAN), |(k, c)| (k, *c));
+    Some(format!(
+        "{shown}: {count} of {} pixels are not finite (NaN or infinite), the first at pixel ({}, {}) ({} = {v}); an omni image must hold finite values",
+        pixels.len(),
+        x as u64 + u64::from(offset[0]),
+        y as u64 + u64::from(offset[1]),
+        names[k]
+    ))
+}
+
 fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
     use exr::prelude::*;
     let image = read()
@@ -97,8 +216,8 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
         .map_err(|e| format!("{shown}: cannot read the EXR: {e}"))?;
     let layer = &image.layer_data;
     let (w, h) = (layer.size.width(), layer.size.height());
-    if w == 0 || h == 0 || (w as u64).saturating_mul(h as u64) > MAX_PIXELS {
-        return Err(format!("{shown}: unusable image size {w} x {h}"));
+    if let Some(problem) = size_problem(shown, w as u64, h as u64) {
+        return Err(problem);
     }
     let channel = |name: &str| -> Option<Vec<f32>> {
         layer
@@ -108,10 +227,10 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
             .find(|c| c.name.to_string() == name)
             .map(|c| c.sample_data.values_as_f32().collect())
     };
-    let rgb = match (channel("total.R"), channel("total.G"), channel("total.B")) {
-        (Some(r), Some(g), Some(b)) => [r, g, b],
+    let (rgb, names) = match (channel("total.R"), channel("total.G"), channel("total.B")) {
+        (Some(r), Some(g), Some(b)) => ([r, g, b], ["total.R", "total.G", "total.B"]),
         _ => match (channel("R"), channel("G"), channel("B")) {
-            (Some(r), Some(g), Some(b)) => [r, g, b],
+            (Some(r), Some(g), Some(b)) => ([r, g, b], ["R", "G", "B"]),
             _ => {
                 return Err(format!(
                     "{shown}: no total.R/G/B (or R/G/B) channels in the EXR"
@@ -119,9 +238,10 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
             }
         },
     };
-    let pixels: Vec<[f32; 3]> = (0..w * h)
-        .map(|i| std::array::from_fn(|k| rgb[k][i].max(0.0)))
+    let mut pixels: Vec<[f32; 3]> = (0..w * h)
+        .map(|i| std::array::from_fn(|k| rgb[k][i]))
         .collect();
+    drop(rgb);
     let display = image.attributes.display_window;
     let pos = layer.attributes.layer_position;
     let dx = pos.x() as i64 - display.position.x() as i64;
@@ -133,40 +253,73 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
             w, h
         ));
     }
+    let offset = [dx as u32, dy as u32];
+    if let Some(problem) = non_finite_problem(shown, &pixels, w as u32, offset, names) {
+        return Err(problem);
+    }
+    for c in pixels.iter_mut().flatten() {
+        *c = c.max(0.0);
+    }
     let image = RgbImage::from_pixels(w as u32, h as u32, pixels)
         .ok_or_else(|| format!("{shown}: the image has no pixels"))?;
     Ok(InputImage {
         omni: OmniImage {
             image,
-            offset_px: [dx as u32, dy as u32],
+            offset_px: offset,
         },
         grid_px: [dw as u32, dh as u32],
         exr: true,
     })
 }
 
-fn read_other(path: &Path, shown: &str) -> Result<InputImage, String> {
-    let open = || {
-        image::ImageReader::open(path)
-            .and_then(|r| r.with_guessed_format())
-            .map_err(|e| format!("{shown}: cannot read the image: {e}"))
-    };
-    let (w, h) = open()?
-        .into_dimensions()
+fn open_other(
+    path: &Path,
+    shown: &str,
+) -> Result<image::ImageReader<std::io::BufReader<std::fs::File>>, String> {
+    image::ImageReader::open(path)
+        .and_then(|r| r.with_guessed_format())
+        .map_err(|e| format!("{shown}: cannot read the image: {e}"))
+}
+
+/// Any other image's size and decoded color type, from its header.
+fn other_header(path: &Path, shown: &str) -> Result<ImageHeader, String> {
+    use image::ImageDecoder;
+    let decoder = open_other(path, shown)?
+        .into_decoder()
         .map_err(|e| format!("{shown}: cannot read the image: {e}"))?;
-    if w == 0 || h == 0 || (w as u64) * (h as u64) > MAX_PIXELS {
-        return Err(format!("{shown}: unusable image size {w} x {h}"));
+    let (w, h) = decoder.dimensions();
+    if let Some(problem) = size_problem(shown, w.into(), h.into()) {
+        return Err(problem);
     }
-    let img = open()?
+    // The decoded samples and the `f32` copy, then the two copies.
+    let samples = u64::from(decoder.color_type().bytes_per_pixel());
+    Ok(ImageHeader {
+        width: w,
+        height: h,
+        read_bytes_per_px: samples.saturating_sub(KEPT_BYTES_PER_PX) + READ_BYTES_PER_PX,
+    })
+}
+
+fn read_other(path: &Path, shown: &str) -> Result<InputImage, String> {
+    let img = open_other(path, shown)?
         .decode()
         .map_err(|e| format!("{shown}: cannot read the image: {e}"))?;
+    let (w, h) = (img.width(), img.height());
+    if let Some(problem) = size_problem(shown, w.into(), h.into()) {
+        return Err(problem);
+    }
     use image::DynamicImage as D;
     let linear = matches!(img, D::ImageRgb32F(_) | D::ImageRgba32F(_));
     let rgb = img.to_rgb32f();
-    let pixels = rgb
+    drop(img);
+    let pixels: Vec<[f32; 3]> = rgb
         .pixels()
         .map(|p| if linear { p.0 } else { p.0.map(srgb_to_linear) })
         .collect();
+    drop(rgb);
+    if let Some(problem) = non_finite_problem(shown, &pixels, w, [0, 0], ["R", "G", "B"]) {
+        return Err(problem);
+    }
     let image = RgbImage::from_pixels(w, h, pixels)
         .ok_or_else(|| format!("{shown}: the image has no pixels"))?;
     Ok(InputImage {
@@ -176,7 +329,11 @@ fn read_other(path: &Path, shown: &str) -> Result<InputImage, String> {
     })
 }
 
-fn read_image(path: &Path) -> Result<InputImage, String> {
+/// Reads the image, after its header passes `check` (the memory it needs to read).
+fn read_image(
+    path: &Path,
+    check: impl FnOnce(&str, &ImageHeader) -> Option<String>,
+) -> Result<InputImage, String> {
     let shown = path.display().to_string();
     match std::fs::metadata(path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
@@ -190,6 +347,14 @@ fn read_image(path: &Path) -> Result<InputImage, String> {
         .extension()
         .and_then(|e| e.to_str())
         .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+    let header = if is_exr {
+        exr_header(path, &shown)?
+    } else {
+        other_header(path, &shown)?
+    };
+    if let Some(problem) = check(&shown, &header) {
+        return Err(problem);
+    }
     if is_exr {
         read_exr(path, &shown)
     } else {
@@ -226,6 +391,54 @@ fn output_problem(path: &Path) -> Option<String> {
 
 /// The largest side of an unwarped view.
 const MAX_VIEW_PX: u64 = 16384;
+
+/// The JSON path of the principal point, and how it is named in a problem: as `--set` when an
+/// override set it (or an object holding it), else as the scene's value.
+const PRINCIPAL_POINT: &str = "camera.sensor.principal_point_px";
+
+/// The principal point must be finite and at most the grid's own width (height) off the
+/// sensor grid: `-W - 0.5 <= c_x <= 2 W - 0.5`, `-H - 0.5 <= c_y <= 2 H - 0.5`. Both models
+/// measure image radius and azimuth about it (docs/unwarping.md): Eq. 2's elevations are the
+/// circle about it inside the grid, empty once it is off the grid (reported on `--scene`),
+/// and the fitted model's lines run from it across the grid. It is where the lens axis meets
+/// the sensor, on the sensor for a real camera; the one grid size of slack keeps a decentred
+/// axis a model question. Beyond it there is nothing to unwarp: at 1e6 px off the Figure 3
+/// sensor the fit traced for over 60 s, at 1e7 and 1e8 px it aborted allocating 4.3 GB.
+fn principal_point_problem(sensor: &katoptra_optics::Sensor, set: &[String]) -> Option<String> {
+    let [cx, cy] = [sensor.principal_point_px.x, sensor.principal_point_px.y];
+    let (w, h) = (f64::from(sensor.width_px), f64::from(sensor.height_px));
+    let within = |c: f64, n: f64| c.is_finite() && (-n - 0.5..=2.0 * n - 0.5).contains(&c);
+    if within(cx, w) && within(cy, h) {
+        return None;
+    }
+    let what = if cx.is_finite() && cy.is_finite() {
+        format!(
+            "is more than the sensor grid's own size ({} x {} px) off the grid",
+            sensor.width_px, sensor.height_px
+        )
+    } else {
+        "is not finite".to_string()
+    };
+    let by_set = set.iter().any(|o| {
+        let path = o.split_once('=').map_or(o.as_str(), |(p, _)| p).trim();
+        PRINCIPAL_POINT.starts_with(path)
+            && matches!(
+                PRINCIPAL_POINT.as_bytes().get(path.len()),
+                None | Some(b'.')
+            )
+            || path.starts_with(&format!("{PRINCIPAL_POINT}["))
+    });
+    Some(format!(
+        "{}{PRINCIPAL_POINT}: [{}, {}] px {what}; unwarping needs the principal point (the centre of the omni image) within -{}..{} x -{}..{} px",
+        if by_set { "--set " } else { "" },
+        num(cx),
+        num(cy),
+        num(w + 0.5),
+        num(2.0 * w - 0.5),
+        num(h + 0.5),
+        num(2.0 * h - 0.5),
+    ))
+}
 
 fn range(p: &mut Problems, flag: &str, value: &str) -> Option<[f64; 2]> {
     let v = p.numbers(flag, value, 2, "LO,HI (two numbers, degrees)")?;
@@ -330,7 +543,14 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
     if let Some(problem) = output_problem(&output) {
         p.0.push(problem);
     }
-    let input = match read_image(&args.image) {
+    let input = match read_image(&args.image, |shown, header| {
+        memory_check(
+            shown,
+            &format!("reading a {} x {} px image", header.width, header.height),
+            header.read_bytes(),
+            &format!("about {} bytes a pixel", header.read_bytes_per_px),
+        )
+    }) {
         Ok(i) => Some(i),
         Err(e) => {
             p.0.push(e);
@@ -353,6 +573,11 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
             }
         },
     };
+    if let Some(scene) = &scene
+        && let Some(problem) = principal_point_problem(&scene.rig.camera.sensor, &args.set)
+    {
+        p.0.push(problem);
+    }
     // The image's pixel grid: the scene's sensor or a resampling of it.
     let mut geometry = None;
     if let (Some(scene), Some(input)) = (&scene, &input) {
@@ -415,10 +640,56 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
             }
         }
     };
+    let mut view_too_wide = false;
     if perspective.is_some() {
         for problem in make_view([0.0, 1.0]).problems() {
             p.push("--perspective", problem);
         }
+        // A width derived from --height at 4:3 within the limit too (--height 16384 made a
+        // 21846 px wide view).
+        if let (None, Some(h)) = (width, height) {
+            let derived = (u64::from(h) * 4).div_ceil(3);
+            if derived > MAX_VIEW_PX {
+                p.push(
+                    "--width",
+                    format!(
+                        "not given, and at --height's {h} px the 4:3 perspective view would be {derived} px wide; at most {MAX_VIEW_PX}: give --width"
+                    ),
+                );
+                view_too_wide = true;
+            }
+        }
+    }
+    // The view's memory, now when its size does not depend on the model (a perspective
+    // view, or a panorama of a given height), else once the model is known.
+    let image_px = input.as_ref().map_or(0, |i| {
+        u64::from(i.omni.image.width) * u64::from(i.omni.image.height)
+    });
+    let view_memory = |view: &View| {
+        let flag = match (width.is_some(), height.is_some()) {
+            (true, false) => "--width",
+            (false, true) => "--height",
+            _ => "--width/--height",
+        };
+        let (w, h) = (view.width(), view.height());
+        let view_px = u64::from(w) * u64::from(h);
+        memory_check(
+            flag,
+            &format!("a {w} x {h} px view"),
+            BASE_BYTES
+                .saturating_add(view_px.saturating_mul(VIEW_BYTES_PER_PX))
+                .saturating_add(image_px.saturating_mul(KEPT_BYTES_PER_PX)),
+            &format!(
+                "about {VIEW_BYTES_PER_PX} bytes a pixel, and {KEPT_BYTES_PER_PX} a pixel of the image"
+            ),
+        )
+    };
+    let view_size_known = perspective.is_some() || (args.panorama && height.is_some());
+    if view_size_known
+        && !view_too_wide
+        && let Some(problem) = view_memory(&make_view([0.0, 1.0]))
+    {
+        p.0.push(problem);
     }
     if !p.0.is_empty() {
         return Err(Failure::Input(p.0));
@@ -490,6 +761,12 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
                 num(derived.round())
             ));
         }
+    }
+    if !view_size_known
+        && problems.is_empty()
+        && let Some(problem) = view_memory(&view)
+    {
+        problems.push(problem);
     }
     if !problems.is_empty() {
         return Err(Failure::Input(problems));

@@ -463,3 +463,241 @@ fn only_stripe_boundaries_the_panorama_resolves_are_measured() {
         assert!((0.5..1.1).contains(&m), "{t}");
     }
 }
+
+/// The principal point is finite and at most the sensor grid's own size off the grid, named
+/// on `--set` or the scene's JSON path, exit code 2, nothing written: at 1e8 px off the
+/// Figure 3 sensor the fitted model aborted allocating 4.3 GB (and at 1e6 px traced for over
+/// 60 s). At the limit the fit samples only the grid and runs at once.
+#[test]
+fn a_principal_point_far_off_the_sensor_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("omni.png");
+    image::RgbImage::new(96, 62).save(&png).unwrap();
+    let out_png = dir.path().join("view.png");
+    let run = |scene: &str, pp: Option<&str>| {
+        let mut args = vec![
+            "unwarp".to_string(),
+            png.to_str().unwrap().into(),
+            "--scene".into(),
+            scene.into(),
+            "--perspective=0,8,40".into(),
+            "--width".into(),
+            "80".into(),
+            "--model".into(),
+            "fitted".into(),
+            "-o".into(),
+            out_png.to_str().unwrap().into(),
+        ];
+        if let Some(pp) = pp {
+            args.extend([
+                "--set".into(),
+                format!("camera.sensor.principal_point_px={pp}"),
+            ]);
+        }
+        katoptra(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let e = refused(
+        &run(DOTS, Some("[1e8,1e8]")),
+        "--set camera.sensor.principal_point_px: [100000000, 100000000] px is more than the sensor grid's own size (768 x 493 px) off the grid",
+    );
+    assert!(
+        e.contains("within -768.5..1535.5 x -493.5..985.5 px"),
+        "{e}"
+    );
+    assert!(!out_png.exists());
+    // In the scene file, the JSON path alone.
+    let text = std::fs::read_to_string(root().join(DOTS)).unwrap();
+    let mut value: serde_json::Value = serde_json::from_str(&text).unwrap();
+    value["camera"]["sensor"]["principal_point_px"] = serde_json::json!([383.5, -1e6]);
+    let far = dir.path().join("far.json");
+    std::fs::write(&far, serde_json::to_string_pretty(&value).unwrap()).unwrap();
+    let e = refused(
+        &run(far.to_str().unwrap(), None),
+        "\n  camera.sensor.principal_point_px: [383.5, -1000000] px is more than",
+    );
+    assert!(e.contains("1 problem found"), "{e}");
+    assert!(!out_png.exists());
+    // The farthest corner allowed runs.
+    ok(&run(DOTS, Some("[1535.5,985.5]")));
+    assert!(out_png.exists());
+}
+
+/// An image with NaN or infinite pixels is an input error naming the file, the count and the
+/// first pixel, exit code 2, nothing written: before, an EXR's NaN was read as black and an
+/// infinity as white, and the view reported "100.0 %" of its pixels from the omni image.
+#[test]
+fn an_image_with_non_finite_pixels_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let exr = dir.path().join("omni.exr");
+    let mut img = image::Rgb32FImage::from_pixel(96, 62, image::Rgb([0.5, 0.5, 0.5]));
+    img.put_pixel(10, 20, image::Rgb([f32::NAN, 0.5, 0.5]));
+    img.put_pixel(11, 20, image::Rgb([0.5, f32::NAN, 0.5]));
+    img.put_pixel(5, 40, image::Rgb([0.5, 0.5, f32::INFINITY]));
+    img.save(&exr).unwrap();
+    let out_png = dir.path().join("pano.png");
+    let out = katoptra(&[
+        "unwarp",
+        exr.to_str().unwrap(),
+        "--scene",
+        FIG3,
+        "--panorama",
+        "--width",
+        "360",
+        "-o",
+        out_png.to_str().unwrap(),
+    ]);
+    refused(
+        &out,
+        &format!(
+            "{}: 3 of 5952 pixels are not finite (NaN or infinite), the first at pixel (10, 20) (R = NaN)",
+            exr.display()
+        ),
+    );
+    assert!(!out_png.exists());
+    // The same image with finite values unwarps.
+    img.put_pixel(10, 20, image::Rgb([0.5, 0.5, 0.5]));
+    img.put_pixel(11, 20, image::Rgb([0.5, 0.5, 0.5]));
+    img.put_pixel(5, 40, image::Rgb([0.5, 0.5, 0.5]));
+    img.save(&exr).unwrap();
+    ok(&katoptra(&[
+        "unwarp",
+        exr.to_str().unwrap(),
+        "--scene",
+        FIG3,
+        "--panorama",
+        "--width",
+        "360",
+        "-o",
+        out_png.to_str().unwrap(),
+    ]));
+}
+
+fn mem_total_kb() -> u64 {
+    let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap();
+    meminfo
+        .lines()
+        .find_map(|l| l.strip_prefix("MemTotal:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap()
+}
+
+/// Under an address-space limit (`ulimit -v`, here 4 GB) an image or a view too large for it
+/// is an input error on the image or on `--width/--height`, with the estimate, nothing
+/// written: before, a 20000 x 12838 px grey PNG aborted with "memory allocation of
+/// 3081117696 bytes failed", and a 16384 x 16384 px view with "memory allocation of
+/// 3221225472 bytes failed" after 76 s.
+#[cfg(target_os = "linux")]
+#[test]
+fn images_and_views_beyond_the_address_space_limit_are_input_errors() {
+    if mem_total_kb() < 5_000_000 {
+        eprintln!(
+            "skipped: this machine's memory, not the 4 GB address-space limit, is the smaller"
+        );
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    // The Figure 3 sensor's aspect ratio (768 x 493) within 1 %; 8-bit grey, so the decoded
+    // samples (257 MB) are within the image crate's 512 MiB limit.
+    let big = dir.path().join("big.png");
+    {
+        use image::ImageEncoder;
+        use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+        let file = std::io::BufWriter::new(std::fs::File::create(&big).unwrap());
+        let (w, h) = (20000u32, 12838u32);
+        PngEncoder::new_with_quality(file, CompressionType::Fast, FilterType::NoFilter)
+            .write_image(
+                &vec![0u8; (w * h) as usize],
+                w,
+                h,
+                image::ExtendedColorType::L8,
+            )
+            .unwrap();
+    }
+    let small = dir.path().join("small.png");
+    image::RgbImage::new(96, 62).save(&small).unwrap();
+    let out_png = dir.path().join("view.png");
+    let limited = |image: &Path, view: &str| {
+        std::process::Command::new("sh")
+            .arg("-c")
+            .arg(format!(
+                "ulimit -v 4000000 && exec \"$0\" unwarp {} --scene {FIG3} {view} -o {}",
+                image.display(),
+                out_png.display()
+            ))
+            .arg(env!("CARGO_BIN_EXE_katoptra"))
+            .current_dir(root())
+            .output()
+            .expect("run katoptra under sh")
+    };
+    let limit = "more than the 4.1 GB address-space limit (ulimit -v)";
+    for (image, view, needle) in [
+        (
+            &big,
+            "--panorama --width 64 --height 64",
+            format!(
+                "{}: reading a 20000 x 12838 px image needs about 6.2 GB of memory (about 24 bytes a pixel)",
+                big.display()
+            ),
+        ),
+        (
+            &small,
+            "--panorama --width 16384 --height 16384",
+            "--width/--height: a 16384 x 16384 px view needs about 6.5 GB of memory".to_string(),
+        ),
+        (
+            &small,
+            "--perspective 0,8,40 --width 16384 --height 16384",
+            "--width/--height: a 16384 x 16384 px view needs about 6.5 GB of memory".to_string(),
+        ),
+        // Checked once the model gives the panorama's height: 16.701705 deg at 20/16384 deg
+        // a pixel is 13682 px.
+        (
+            &small,
+            "--panorama --width 16384 --azimuth-range=0,20",
+            "--width: a 16384 x 13682 px view needs about 5.4 GB of memory".to_string(),
+        ),
+    ] {
+        let out = limited(image, view);
+        let e = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{view}: {e}");
+        assert!(e.contains(&needle) && e.contains(limit), "{view}: {e}");
+        assert!(e.contains("1 problem found"), "{view}: {e}");
+        assert!(!out_png.exists());
+    }
+    // Within the limit it runs.
+    let out = limited(&small, "--panorama --width 1024 --height 64");
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+    assert!(out_png.exists());
+}
+
+/// A perspective view's width follows `--height` at 4:3 and is held to the 16384 px limit
+/// like a panorama's derived height: `--height 16384` made a 21846 x 16384 px view.
+#[test]
+fn a_perspective_width_derived_beyond_the_limit_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("omni.png");
+    image::RgbImage::new(96, 62).save(&png).unwrap();
+    let out_png = dir.path().join("view.png");
+    let run = |height: &str| {
+        katoptra(&[
+            "unwarp",
+            png.to_str().unwrap(),
+            "--scene",
+            FIG3,
+            "--perspective=0,8,40",
+            "--height",
+            height,
+            "-o",
+            out_png.to_str().unwrap(),
+        ])
+    };
+    let e = refused(
+        &run("16384"),
+        "--width: not given, and at --height's 16384 px the 4:3 perspective view would be 21846 px wide; at most 16384: give --width",
+    );
+    assert!(e.contains("1 problem found"), "{e}");
+    assert!(!out_png.exists());
+    // Within the limit the width still follows at 4:3.
+    ok(&run("24"));
+    assert_eq!(png_size(&out_png), (32, 24));
+}
