@@ -4,7 +4,8 @@
 
 use crate::Failure;
 use crate::args::{
-    Problems, bundled_scenes_dir, memory_check, output_dir_problem, scene_not_found,
+    Problems, bundled_scenes_dir, memory_check, output_dir_problem, output_is_input,
+    scene_not_found,
 };
 use katoptra_analysis::unwarp::{
     FitOptions, ImageGeometry, OmniImage, PaperFocal, PaperModel, RgbImage, UnwarpModel, View,
@@ -543,6 +544,14 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
     if let Some(problem) = output_problem(&output) {
         p.0.push(problem);
     }
+    let mut inputs = vec![(
+        "the omni image being unwarped".to_string(),
+        args.image.as_path(),
+    )];
+    if let Some(scene) = &args.scene {
+        inputs.push(("the scene file".to_string(), scene.as_path()));
+    }
+    output_is_input(&mut p, "-o", &output, &inputs);
     let input = match read_image(&args.image, |shown, header| {
         memory_check(
             shown,
@@ -577,6 +586,14 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
         && let Some(problem) = principal_point_problem(&scene.rig.camera.sensor, &args.set)
     {
         p.0.push(problem);
+    }
+    if let Some(scene) = &scene {
+        let read: Vec<(String, &Path)> = scene
+            .inputs
+            .iter()
+            .map(|(what, path)| (format!("the scene's {what}"), path.as_path()))
+            .collect();
+        output_is_input(&mut p, "-o", &output, &read);
     }
     // The image's pixel grid: the scene's sensor or a resampling of it.
     let mut geometry = None;

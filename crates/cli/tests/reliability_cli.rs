@@ -742,17 +742,6 @@ fn a_full_standard_stream_is_an_output_error_not_a_panic() {
     assert_eq!(out.status.code(), Some(2));
 }
 
-/// This machine's memory (`MemTotal` of /proc/meminfo), kB.
-#[cfg(target_os = "linux")]
-fn mem_total_kb() -> u64 {
-    let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap();
-    meminfo
-        .lines()
-        .find_map(|l| l.strip_prefix("MemTotal:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        .unwrap()
-}
-
 /// Under an address-space limit (`ulimit -v`, here 4 GB) a spot, a footprint or a sweep
 /// that would exceed it is an input error on the flag or scene value that sized it, with the
 /// estimate; before, `spot --rays 1e8` (the documented maximum) aborted with "memory
@@ -871,8 +860,9 @@ fn a_bench_render_beyond_the_machines_memory_is_an_input_error() {
 
 /// An output that is one of the run's inputs is refused before anything runs, and the input
 /// is left as it was: `sweep scene.json -o scene.json` replaced the scene with the sweep's
-/// rows, `merge a.csv b.csv -o b.csv` a shard with the merged file, and a render into the
-/// directory of its environment image `total.png` that image.
+/// rows, `merge a.csv b.csv -o b.csv` a shard with the merged file, a render into the
+/// directory of its environment image `total.png` that image, and `unwarp omni.png -o
+/// omni.png` the omni image with its panorama.
 #[cfg(unix)]
 #[test]
 fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
@@ -929,6 +919,19 @@ fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
     assert!(e.contains("is the scene's world.environment.file"), "{e}");
     unchanged(&d.join("total.png"), &png);
     assert!(!d.join(katoptra_output::image_out::EXR_FILE_NAME).exists());
+    // The omni image as its own unwarped view.
+    let r = d.join("r");
+    let r_str = r.to_str().unwrap();
+    ok(&katoptra(&[
+        "render", FIG3, "-o", r_str, "--width", "64", "--spp", "1",
+    ]));
+    let omni = r.join("total.png");
+    let omni_bytes = std::fs::read(&omni).unwrap();
+    let omni = omni.to_str().unwrap();
+    let out = katoptra(&["unwarp", omni, "--scene", FIG3, "--panorama", "-o", omni]);
+    let e = refused(&out, "is the omni image being unwarped");
+    assert!(e.contains("-o: "), "{e}");
+    unchanged(Path::new(omni), &omni_bytes);
 }
 
 /// `validate` reports a bad flag, an unwritable output directory and a broken scene

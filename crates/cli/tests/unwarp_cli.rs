@@ -572,15 +572,6 @@ fn an_image_with_non_finite_pixels_is_refused() {
     ]));
 }
 
-fn mem_total_kb() -> u64 {
-    let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap();
-    meminfo
-        .lines()
-        .find_map(|l| l.strip_prefix("MemTotal:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        .unwrap()
-}
-
 /// Under an address-space limit (`ulimit -v`, here 4 GB) an image or a view too large for it
 /// is an input error on the image or on `--width/--height`, with the estimate, nothing
 /// written: before, a 20000 x 12838 px grey PNG aborted with "memory allocation of

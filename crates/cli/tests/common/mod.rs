@@ -108,3 +108,14 @@ pub fn interrupt(
     }
     child.0.take().unwrap().wait_with_output().unwrap()
 }
+
+/// This machine's memory (`MemTotal` of /proc/meminfo), kB.
+#[cfg(target_os = "linux")]
+pub fn mem_total_kb() -> u64 {
+    let meminfo = std::fs::read_to_string("/proc/meminfo").unwrap();
+    meminfo
+        .lines()
+        .find_map(|l| l.strip_prefix("MemTotal:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap()
+}
