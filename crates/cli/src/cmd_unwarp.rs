@@ -981,6 +981,24 @@ pub fn run_study(args: UnwarpStudyArgs) -> Result<(), Failure> {
                 for problem in problems {
                     p.push(flag, format!("{shown}: {problem}"));
                 }
+                // The Figure 9 rigs refocused as --focus asks, checked here so that a
+                // distance the lens cannot focus is blamed on the flag (it was on "--set
+                // camera.focus_distance_mm", a flag never given, from inside the study).
+                if let (true, Some(FocusChoice::DistanceMm { distance_mm })) = (dots, focus) {
+                    let set = [format!("camera.focus_distance_mm={distance_mm}")];
+                    if let Err(errors) = katoptra_scene::load_scene(scene, &set) {
+                        for e in &errors.0 {
+                            p.push(
+                                "--focus",
+                                format!(
+                                    "{} mm: {shown} cannot be focused there: {}",
+                                    num(distance_mm),
+                                    e.message
+                                ),
+                            );
+                        }
+                    }
+                }
             }
         }
     }

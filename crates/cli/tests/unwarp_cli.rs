@@ -692,3 +692,31 @@ fn a_perspective_width_derived_beyond_the_limit_is_refused() {
     ok(&run("24"));
     assert_eq!(png_size(&out_png), (32, 24));
 }
+
+/// A `--focus` distance the lens cannot focus is an error on `--focus` for each Figure 9
+/// scene, before any study runs; it was reported from inside the first study as "with
+/// [\"camera.focus_distance_mm=1\"]: camera.focus_distance_mm: no real image forms", an
+/// override the user never gave.
+#[test]
+fn a_focus_the_lens_cannot_reach_is_an_error_on_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("out");
+    let out = katoptra(&[
+        "unwarp-study",
+        "--quick",
+        "--focus",
+        "1",
+        "-o",
+        out_dir.to_str().unwrap(),
+    ]);
+    let e = refused(&out, "error: 2 problems found; nothing was written:");
+    for scene in ["fig3-dots.json", "fig2-dots.json"] {
+        assert!(
+            e.contains("--focus: 1 mm: ") && e.contains(scene),
+            "{scene}: {e}"
+        );
+    }
+    assert!(e.contains("more than one focal length (6 mm)"), "{e}");
+    assert!(!e.contains("with [\""), "{e}");
+    assert!(!out_dir.exists());
+}
