@@ -655,19 +655,12 @@ fn check_says_what_the_chief_rays_meet_when_none_reflects() {
 /// f/11 direct solid angle scaled by the pupil's area (`(11 / 110000)^2`).
 #[test]
 fn spot_classes_without_statistics_say_what_is_known() {
-    let spot = |extra: &[&str]| {
-        let mut args = vec![
-            "spot",
-            FIG3,
-            "--direction",
-            "20,8",
-            "--distance-mm",
-            "1000",
-            "--json",
-        ];
+    let run = |extra: &[&str]| {
+        let mut args = vec!["spot", FIG3, "--direction", "20,8", "--distance-mm", "1000"];
         args.extend(extra);
-        json(&katoptra(&args))
+        katoptra(&args)
     };
+    let spot = |extra: &[&str]| json(&run(&[extra, &["--json"]].concat()));
     let dark = spot(&["--rays", "2000", "--set", "mirror.reflectance=0"]);
     let landed = dark["fates"]["direct"].as_u64().unwrap();
     assert!(landed > 1000, "{landed}");
@@ -694,25 +687,14 @@ fn spot_classes_without_statistics_say_what_is_known() {
             "{class}: {bound}"
         );
     }
-    let out = katoptra(&[
-        "spot",
-        FIG3,
-        "--direction",
-        "20,8",
-        "--distance-mm",
-        "1000",
-        "--rays",
-        "2000",
-        "--set",
-        "mirror.reflectance=0",
-    ]);
+    let out = run(&["--rays", "2000", "--set", "mirror.reflectance=0"]);
     ok(&out);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains(&format!("direct{landed:>16}")), "{text}");
     assert!(text.contains("carry no light"), "{text}");
     // The sweep's metrics agree (with their own seeds): the dark rig's rays are counted, its
-    // error is an exact 0,
-    // and the empty ghost class's error is empty with its bound in the notes.
+    // error is an exact 0, and the empty ghost class's error is empty with its bound in the
+    // notes.
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("r.csv");
     ok(&katoptra(&[

@@ -535,17 +535,20 @@ fn an_image_with_non_finite_pixels_is_refused() {
     img.put_pixel(5, 40, image::Rgb([0.5, 0.5, f32::INFINITY]));
     img.save(&exr).unwrap();
     let out_png = dir.path().join("pano.png");
-    let out = katoptra(&[
-        "unwarp",
-        exr.to_str().unwrap(),
-        "--scene",
-        FIG3,
-        "--panorama",
-        "--width",
-        "360",
-        "-o",
-        out_png.to_str().unwrap(),
-    ]);
+    let unwarp = || {
+        katoptra(&[
+            "unwarp",
+            exr.to_str().unwrap(),
+            "--scene",
+            FIG3,
+            "--panorama",
+            "--width",
+            "360",
+            "-o",
+            out_png.to_str().unwrap(),
+        ])
+    };
+    let out = unwarp();
     refused(
         &out,
         &format!(
@@ -559,17 +562,7 @@ fn an_image_with_non_finite_pixels_is_refused() {
     img.put_pixel(11, 20, image::Rgb([0.5, 0.5, 0.5]));
     img.put_pixel(5, 40, image::Rgb([0.5, 0.5, 0.5]));
     img.save(&exr).unwrap();
-    ok(&katoptra(&[
-        "unwarp",
-        exr.to_str().unwrap(),
-        "--scene",
-        FIG3,
-        "--panorama",
-        "--width",
-        "360",
-        "-o",
-        out_png.to_str().unwrap(),
-    ]));
+    ok(&unwarp());
 }
 
 /// Under an address-space limit (`ulimit -v`, here 4 GB) an image or a view too large for it
