@@ -393,54 +393,6 @@ fn output_problem(path: &Path) -> Option<String> {
 /// The largest side of an unwarped view.
 const MAX_VIEW_PX: u64 = 16384;
 
-/// The JSON path of the principal point, and how it is named in a problem: as `--set` when an
-/// override set it (or an object holding it), else as the scene's value.
-const PRINCIPAL_POINT: &str = "camera.sensor.principal_point_px";
-
-/// The principal point must be finite and at most the grid's own width (height) off the
-/// sensor grid: `-W - 0.5 <= c_x <= 2 W - 0.5`, `-H - 0.5 <= c_y <= 2 H - 0.5`. Both models
-/// measure image radius and azimuth about it (docs/unwarping.md): Eq. 2's elevations are the
-/// circle about it inside the grid, empty once it is off the grid (reported on `--scene`),
-/// and the fitted model's lines run from it across the grid. It is where the lens axis meets
-/// the sensor, on the sensor for a real camera; the one grid size of slack keeps a decentred
-/// axis a model question. Beyond it there is nothing to unwarp: at 1e6 px off the Figure 3
-/// sensor the fit traced for over 60 s, at 1e7 and 1e8 px it aborted allocating 4.3 GB.
-fn principal_point_problem(sensor: &katoptra_optics::Sensor, set: &[String]) -> Option<String> {
-    let [cx, cy] = [sensor.principal_point_px.x, sensor.principal_point_px.y];
-    let (w, h) = (f64::from(sensor.width_px), f64::from(sensor.height_px));
-    let within = |c: f64, n: f64| c.is_finite() && (-n - 0.5..=2.0 * n - 0.5).contains(&c);
-    if within(cx, w) && within(cy, h) {
-        return None;
-    }
-    let what = if cx.is_finite() && cy.is_finite() {
-        format!(
-            "is more than the sensor grid's own size ({} x {} px) off the grid",
-            sensor.width_px, sensor.height_px
-        )
-    } else {
-        "is not finite".to_string()
-    };
-    let by_set = set.iter().any(|o| {
-        let path = o.split_once('=').map_or(o.as_str(), |(p, _)| p).trim();
-        PRINCIPAL_POINT.starts_with(path)
-            && matches!(
-                PRINCIPAL_POINT.as_bytes().get(path.len()),
-                None | Some(b'.')
-            )
-            || path.starts_with(&format!("{PRINCIPAL_POINT}["))
-    });
-    Some(format!(
-        "{}{PRINCIPAL_POINT}: [{}, {}] px {what}; unwarping needs the principal point (the centre of the omni image) within -{}..{} x -{}..{} px",
-        if by_set { "--set " } else { "" },
-        num(cx),
-        num(cy),
-        num(w + 0.5),
-        num(2.0 * w - 0.5),
-        num(h + 0.5),
-        num(2.0 * h - 0.5),
-    ))
-}
-
 fn range(p: &mut Problems, flag: &str, value: &str) -> Option<[f64; 2]> {
     let v = p.numbers(flag, value, 2, "LO,HI (two numbers, degrees)")?;
     if v[1] <= v[0] {
@@ -582,11 +534,6 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
             }
         },
     };
-    if let Some(scene) = &scene
-        && let Some(problem) = principal_point_problem(&scene.rig.camera.sensor, &args.set)
-    {
-        p.0.push(problem);
-    }
     if let Some(scene) = &scene {
         let read: Vec<(String, &Path)> = scene
             .inputs

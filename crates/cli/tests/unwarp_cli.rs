@@ -498,14 +498,14 @@ fn a_principal_point_far_off_the_sensor_is_refused() {
     };
     let e = refused(
         &run(DOTS, Some("[1e8,1e8]")),
-        "--set camera.sensor.principal_point_px: [100000000, 100000000] px is more than the sensor grid's own size (768 x 493 px) off the grid",
+        "camera.sensor.principal_point_px: [100000000, 100000000] px is more than the sensor grid's own size (768 x 493 px) off the grid",
     );
     assert!(
         e.contains("within -768.5..1535.5 x -493.5..985.5 px"),
         "{e}"
     );
     assert!(!out_png.exists());
-    // In the scene file, the JSON path alone.
+    // In the scene file too (a scene rule, crates/scene/src/build.rs).
     let text = std::fs::read_to_string(root().join(DOTS)).unwrap();
     let mut value: serde_json::Value = serde_json::from_str(&text).unwrap();
     value["camera"]["sensor"]["principal_point_px"] = serde_json::json!([383.5, -1e6]);

@@ -330,6 +330,28 @@ fn build_camera(cx: &mut Ctx, c: &CameraSpec) -> Option<Camera> {
         Some([x, y]) => Vec2::new(x, y),
         None => Sensor::default_principal_point(w, h),
     };
+    // The lens axis meets a real sensor on it; one grid size of slack keeps a decentred
+    // axis possible. Farther off, the image has no centre to measure radius and azimuth
+    // about (`unwarp`: at 1e6 px off the Figure 3 sensor its fit traced for over 60 s, at
+    // 1e8 it aborted allocating 4.3 GB), and from about 1e154 px the sensor coordinates'
+    // squares overflow (`footprint` printed NaN azimuths at 1e300).
+    let (wf, hf) = (f64::from(w), f64::from(h));
+    let within = |c: f64, n: f64| (-n - 0.5..=2.0 * n - 0.5).contains(&c);
+    if w >= 1 && h >= 1 && !(within(principal.x, wf) && within(principal.y, hf)) {
+        cx.err(
+            "camera.sensor.principal_point_px",
+            format!(
+                "[{}, {}] px is more than the sensor grid's own size ({w} x {h} px) off the \
+                 grid; the lens axis must meet the sensor plane within -{}..{} x -{}..{} px",
+                num(principal.x),
+                num(principal.y),
+                num(wf + 0.5),
+                num(2.0 * wf - 0.5),
+                num(hf + 0.5),
+                num(2.0 * hf - 0.5),
+            ),
+        );
+    }
     let sensor_ok =
         w >= 1 && h >= 1 && pos(c.sensor.pixel_pitch_x_mm) && pos(c.sensor.pixel_pitch_y_mm);
     if !(cx.errors.is_empty() && f_ok && clear_ok && sensor_ok) {

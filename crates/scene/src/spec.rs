@@ -143,7 +143,9 @@ pub struct SensorSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schemars(extend("exclusiveMinimum" = 0))]
     pub distance_mm: Option<f64>,
-    /// Principal point `[c_x, c_y]` in pixels. Default `[(W-1)/2, (H-1)/2]`, the grid centre.
+    /// Principal point `[c_x, c_y]` in pixels, where the lens axis meets the sensor plane.
+    /// Default `[(W-1)/2, (H-1)/2]`, the grid centre. At most the grid's own width (height)
+    /// off the grid: `-W - 0.5 <= c_x <= 2 W - 0.5`, `-H - 0.5 <= c_y <= 2 H - 0.5`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub principal_point_px: Option<[f64; 2]>,
 }

@@ -337,3 +337,28 @@ fn integral_exponents_a_byte_order_mark_and_tiny_normals_are_read() {
         assert_eq!(*n, katoptra_optics::Vec3::new(x, 0.0, 0.0), "{normal:?}");
     }
 }
+
+/// The principal point lies at most the sensor grid's own size off the grid (the Figure 3
+/// sensor, 768 x 493 px: `-768.5..1535.5 x -493.5..985.5`), for every command: at 1e300 px
+/// `footprint` printed NaN azimuths. The corners of the range load.
+#[test]
+fn a_principal_point_far_off_the_sensor_is_a_scene_error() {
+    let mut v = base();
+    put(&mut v, "/camera/sensor/width_px", json!(768));
+    put(&mut v, "/camera/sensor/height_px", json!(493));
+    for pp in ["[1e300,1e300]", "[1535.6,0]", "[0,-493.6]", "[-1e6,100]"] {
+        let e = errors_of(&v, &[&format!("camera.sensor.principal_point_px={pp}")]);
+        assert!(
+            e.contains("camera.sensor.principal_point_px: "),
+            "{pp}: {e}"
+        );
+        assert!(
+            e.contains("within -768.5..1535.5 x -493.5..985.5 px"),
+            "{pp}: {e}"
+        );
+    }
+    for pp in ["[1535.5,985.5]", "[-768.5,-493.5]", "[383.5,246]"] {
+        load_value(&v, &[&format!("camera.sensor.principal_point_px={pp}")])
+            .unwrap_or_else(|e| panic!("{pp}: {e}"));
+    }
+}
