@@ -275,7 +275,14 @@ pub fn range_value(a: f64, b: f64, n: u64, i: u64) -> f64 {
         return b;
     }
     let m = (n - 1) as f64;
-    (a * (m - i as f64) + b * i as f64) / m + 0.0
+    let v = (a * (m - i as f64) + b * i as f64) / m;
+    if v.is_finite() {
+        return v + 0.0;
+    }
+    // Near f64::MAX the weighted sum overflows (`1e308:1.7e308:3` gave "value inf: inf is
+    // not a finite number"); divided first, each term is at most its end's size, and the
+    // value lies between the ends.
+    a / m * (m - i as f64) + b / m * i as f64 + 0.0
 }
 
 /// Parses one `--vary PATH=SPEC`: `SPEC` is `START:STOP:STEPS` (STEPS >= 1 evenly spaced
@@ -2551,6 +2558,17 @@ pub fn merge(files: &[(String, SweepFile)]) -> Result<String, Vec<String>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ranges_near_the_largest_f64_stay_finite() {
+        let v: Vec<f64> = (0..3).map(|i| range_value(1e308, 1.7e308, 3, i)).collect();
+        assert_eq!(v[0], 1e308);
+        assert_eq!(v[2], 1.7e308);
+        assert!((v[1] / 1.35e308 - 1.0).abs() < 1e-15, "{v:?}");
+        let w = range_value(-f64::MAX, f64::MAX, 3, 1);
+        assert_eq!(w, 0.0);
+        assert!(parse_vary("camera.stop.f_number=1e308:1.7e308:3").is_ok());
+    }
 
     #[test]
     fn ranges_include_both_ends_and_hit_decimal_steps() {
