@@ -79,6 +79,10 @@ scene's other problems.
   `--set mirror.kind=paraboloid --set mirror.focal_length_mm=10 --set mirror.rim_radius_mm=20`
   turns a cone scene into a paraboloid scene.
 - `camera.stop.position=X` removes `camera.stop.offset_mm` unless X is `offset`.
+- A tagged object's tag takes any of its kinds (`world.environment.type=uniform` on a
+  graticule); its old kind's fields stay, reported as unknown, until `null` removes them:
+  `null` removes any field the document has, known to the new kind or not
+  (`--set world.environment.type=uniform --set world.environment.spacing=null ...`).
 - `mirror.representation=X` removes `mirror.file` and `mirror.file_unit_mm` unless X is
   `file`, and `mirror.mesh` when X is `analytic`.
 

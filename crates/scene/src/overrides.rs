@@ -52,6 +52,12 @@ fn apply_one(doc: &mut Value, spec: &str) -> Result<(), SceneError> {
     let root = schema_value();
     let node = match schema_for_path(root, &segs, doc) {
         Ok(node) => node,
+        // `null` removes a field the document has, known to the schema or not: after a
+        // union's tag changes, the old variant's fields go this way.
+        Err(_) if raw.trim() == "null" && value_at(doc, &segs).is_some() => {
+            set_at(doc, &segs, None).map_err(|m| SceneError::new(flag(path), m))?;
+            return Ok(());
+        }
         Err((bad, candidates)) => {
             let hint = unknown_path_hint(root, &segs, bad, &candidates, doc);
             return Err(SceneError::new(
@@ -71,6 +77,26 @@ fn apply_one(doc: &mut Value, spec: &str) -> Result<(), SceneError> {
     }
     let parsed = if raw.trim() == "null" {
         None
+    } else if let Some(names) = union_tag_names(root, &segs, doc) {
+        // A union's tag chooses the variant: any variant's name is a value, not only the
+        // one the document has now (`--set world.environment.type=uniform` on a graticule
+        // was "must be \"graticule\""); the structural check then names the fields the new
+        // variant lacks or does not have.
+        let t = raw.trim();
+        if !names.iter().any(|n| n == t) {
+            let hint = match suggest(t, names.iter().map(String::as_str)) {
+                Some(best) => format!("did you mean {best}? "),
+                None => String::new(),
+            };
+            return Err(SceneError::new(
+                flag(path),
+                format!(
+                    "unknown value {t:?} ({hint}expected one of: {})",
+                    names.join(", ")
+                ),
+            ));
+        }
+        Some(Value::String(t.to_string()))
     } else {
         let value = interpret(root, node, raw);
         let problems = value_errors(node, &value);
@@ -239,6 +265,26 @@ fn child_by_key<'a>(
     node.get("properties")
         .and_then(|p| p.get(key))
         .ok_or_else(|| property_names(node))
+}
+
+/// The document's value at `segs`, if it has one.
+fn value_at<'a>(doc: &'a Value, segs: &[Seg]) -> Option<&'a Value> {
+    segs.iter().try_fold(doc, |v, seg| match seg {
+        Seg::Key(k) => v.get(k),
+        Seg::Index(i) => v.get(*i),
+    })
+}
+
+/// When `segs` ends in the tag of a tagged union (`world.environment.type`,
+/// `occluders[0].shape`), the union's variant names.
+fn union_tag_names(root: &Value, segs: &[Seg], doc: &Value) -> Option<Vec<String>> {
+    let (Seg::Key(last), parent) = segs.split_last()? else {
+        return None;
+    };
+    let node = deref(root, schema_for_path(root, parent, doc).ok()?);
+    let alts = node.get("oneOf").and_then(Value::as_array)?;
+    let (tag, variants) = discriminator(root, alts)?;
+    (tag == *last).then(|| variants.into_iter().map(|(n, _)| n).collect())
 }
 
 /// Walks the schema along `segs`; on failure, the index of the first unknown segment and

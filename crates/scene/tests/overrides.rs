@@ -399,3 +399,46 @@ fn an_overrides_scope_decides_what_it_does() {
         scope(&docs[1], "camera.stop.position")
     );
 }
+
+/// A tagged union's tag takes any variant's name: `--set world.environment.type=uniform` on
+/// the graticule was "must be \"graticule\"", and `occluders[0].shape=disk` with no
+/// occluders "must be \"cylinder\"". The scene then names what the new variant lacks and
+/// what it does not have, and `null` removes the old variant's fields (their paths are
+/// unknown to the new one); an unknown name is refused with the list.
+#[test]
+fn a_unions_tag_takes_any_variants_name() {
+    let mut v = base();
+    put(
+        &mut v,
+        "/world/environment",
+        json!({ "type": "graticule", "spacing": [10.0, 5.0], "line_width": 0.3 }),
+    );
+    let e = errors_of(&v, &["world.environment.type=uniform"]);
+    assert!(!e.contains("must be"), "{e}");
+    assert!(
+        e.contains("world.environment.radiance: required field is missing"),
+        "{e}"
+    );
+    assert!(
+        e.contains("world.environment.spacing: unknown field"),
+        "{e}"
+    );
+    let s = load_value(
+        &v,
+        &[
+            "world.environment.type=uniform",
+            "world.environment.spacing=null",
+            "world.environment.line_width=null",
+            "world.environment.radiance=[1,1,1]",
+        ],
+    )
+    .unwrap();
+    assert_eq!(s.spec_json()["world"]["environment"]["type"], "uniform");
+    let e = errors_of(&v, &["world.environment.type=unifrm"]);
+    assert!(
+        e.contains("unknown value \"unifrm\" (did you mean uniform?"),
+        "{e}"
+    );
+    let e = errors_of(&base(), &["occluders[0].shape=disk"]);
+    assert!(e.contains("occluders has 0 elements"), "{e}");
+}
