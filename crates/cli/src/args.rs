@@ -148,6 +148,9 @@ impl Problems {
                 ),
             );
         }
+        // Before the trace, not after it (a missing directory was found once the rays were
+        // traced).
+        check_writable(flag, path, self);
     }
 
     /// A positive integer of at most `max`.
@@ -444,5 +447,52 @@ pub fn output_is_input(p: &mut Problems, flag: &str, output: &Path, inputs: &[(S
                 ),
             );
         }
+    }
+}
+
+/// Checks that `path` can be created: its directory exists and accepts a new file, and it
+/// is not a directory.
+pub fn check_writable(flag: &str, path: &Path, p: &mut Problems) {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        p.push(
+            flag,
+            format!(
+                "the directory {:?} of {:?} does not exist",
+                dir.display().to_string(),
+                path.display().to_string()
+            ),
+        );
+        return;
+    }
+    if path.is_dir() {
+        p.push(
+            flag,
+            format!("{:?} is a directory", path.display().to_string()),
+        );
+        return;
+    }
+    let probe = dir.join(format!(".katoptra-probe-{}", std::process::id()));
+    // Under the write guard, so that an interrupt does not leave the probe behind.
+    let _guard = katoptra_output::atomic::write_guard();
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+        }
+        Err(e) => p.push(
+            flag,
+            format!(
+                "cannot create {:?} in {:?}: {e}",
+                path.display().to_string(),
+                dir.display().to_string()
+            ),
+        ),
     }
 }

@@ -1,7 +1,9 @@
 //! `katoptra sweep`: metrics over a grid of scene variants, to CSV or JSON (docs/sweeps.md).
 
 use crate::Failure;
-use crate::args::{FOOTPRINT_BYTES, Problems, SPOT_BYTES, memory_check, output_is_input};
+use crate::args::{
+    FOOTPRINT_BYTES, Problems, SPOT_BYTES, check_writable, memory_check, output_is_input,
+};
 use katoptra_analysis::metrics::{Family, MetricKind, viewpoint_rays};
 use katoptra_analysis::sweep::{OutputFormat, Shard, Sweep, SweepInput, prepare};
 use katoptra_analysis::viewpoint::WeightedLine;
@@ -75,7 +77,6 @@ pub struct SweepArgs {
     pub pupil_samples: Option<String>,
 }
 
-/// Checks that `path` can be created: its directory exists and accepts a new file.
 /// The format of a sweep's or merge's `-o` file, checking that it is given, that its name
 /// says CSV or JSON and that it can be written.
 pub fn sweep_output(p: &mut Problems, output: Option<&Path>) -> Option<OutputFormat> {
@@ -95,51 +96,6 @@ pub fn sweep_output(p: &mut Problems, output: Option<&Path>) -> Option<OutputFor
     }
     check_writable("--output", path, p);
     f
-}
-
-pub fn check_writable(flag: &str, path: &Path, p: &mut Problems) {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    if !dir.is_dir() {
-        p.push(
-            flag,
-            format!(
-                "the directory {:?} of {:?} does not exist",
-                dir.display().to_string(),
-                path.display().to_string()
-            ),
-        );
-        return;
-    }
-    if path.is_dir() {
-        p.push(
-            flag,
-            format!("{:?} is a directory", path.display().to_string()),
-        );
-        return;
-    }
-    let probe = dir.join(format!(".katoptra-probe-{}", std::process::id()));
-    // Under the write guard, so that an interrupt does not leave the probe behind.
-    let _guard = katoptra_output::atomic::write_guard();
-    match std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&probe)
-    {
-        Ok(_) => {
-            let _ = std::fs::remove_file(&probe);
-        }
-        Err(e) => p.push(
-            flag,
-            format!(
-                "cannot create {:?} in {:?}: {e}",
-                path.display().to_string(),
-                dir.display().to_string()
-            ),
-        ),
-    }
 }
 
 /// A progress line on stderr, only when stderr is a terminal, at most every 0.2 s.

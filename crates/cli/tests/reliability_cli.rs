@@ -962,3 +962,27 @@ fn validate_reports_every_problem_at_once() {
         assert!(e.contains(needle), "{needle}: {e}");
     }
 }
+
+/// A `--plot` file whose directory is missing is refused with the other flags' problems
+/// before anything is traced; it was found when the plot was written, after the trace, as
+/// "cannot write output".
+#[test]
+fn a_plot_in_a_missing_directory_is_refused_before_tracing() {
+    let dir = tempfile::tempdir().unwrap();
+    let plot = dir.path().join("missing").join("spot.svg");
+    let plot = plot.to_str().unwrap();
+    for args in [
+        vec!["spot", FIG3, "--direction", "20,8", "--distance-mm", "1000"],
+        vec!["footprint", FIG3, "--pixel", "600,200"],
+    ] {
+        let mut args = args.clone();
+        args.extend(["--seed", "x", "--plot", plot]);
+        let e = refused(
+            &katoptra(&args),
+            "error: 2 problems found; nothing was written:",
+        );
+        assert!(e.contains("--plot: the directory"), "{args:?}: {e}");
+        assert!(e.contains("--seed: expected"), "{args:?}: {e}");
+    }
+    assert_eq!(listing(dir.path()), Vec::<String>::new());
+}
