@@ -666,14 +666,10 @@ fn same_path(a: &Axis, b: &Axis) -> bool {
 }
 
 /// True when the canonical path `inner` is `outer` or inside it (`occluders[0].radius_mm`
-/// is inside `occluders[0]` and `occluders`, not inside `occluders[0].r`). Everything is
+/// is inside `occluders[0]` and `occluders`, not inside `occluders[0].r`); everything is
 /// inside the empty path (the scene).
 fn within(inner: &str, outer: &str) -> bool {
-    outer.is_empty()
-        || inner == outer
-        || inner
-            .strip_prefix(outer)
-            .is_some_and(|rest| rest.starts_with(['.', '[']))
+    katoptra_scene::is_ancestor_or_same(outer, inner)
 }
 
 /// The canonical path of the object or array that holds `path` (empty at the top level).

@@ -338,6 +338,11 @@ pub fn memory_check(flag: &str, what: &str, needed: u64, why: &str) -> Option<St
     }
 }
 
+/// What every command uses before its own data, bytes: the binary, the scene and the
+/// thread pool (a 64 x 64 px unwarp of a 768 x 493 px PNG: 66796 kB resident; a spot's and a
+/// footprint's intercept, about 60 MB).
+pub const PROCESS_BASE_BYTES: u64 = 64_000_000;
+
 /// A run's memory as a function of its ray count: `base + per_ray * rays` bytes.
 #[derive(Clone, Copy, Debug)]
 pub struct RayBytes {
@@ -350,7 +355,7 @@ pub struct RayBytes {
 /// 60 MB.
 pub const SPOT_BYTES: RayBytes = RayBytes {
     per_ray: 64,
-    base: 64_000_000,
+    base: PROCESS_BASE_BYTES,
 };
 
 /// A footprint's peak memory, measured with `/usr/bin/time` on the Figure 3 scene: 262 MB
@@ -358,7 +363,7 @@ pub const SPOT_BYTES: RayBytes = RayBytes {
 /// are kept, and sorted for the quantiles) over about 60 MB.
 pub const FOOTPRINT_BYTES: RayBytes = RayBytes {
     per_ray: 105,
-    base: 64_000_000,
+    base: PROCESS_BASE_BYTES,
 };
 
 /// [`memory_check`] for a spot or footprint of `rays` rays, on `--rays` when it was given,
@@ -425,29 +430,37 @@ pub(crate) fn output_dir_problem(dir: &Path) -> Option<String> {
     }
 }
 
-/// Refuses an output file that is one of the run's inputs (the same file, by device and
-/// inode: also through a symbolic or hard link), which writing it would replace: `sweep
+/// The problems of an output file that is one of the run's inputs (the same file, by device
+/// and inode: also through a symbolic or hard link), which writing it would replace: `sweep
 /// scene.json -o scene.json` overwrote the scene with the sweep's results. `inputs` pairs
-/// each input with what names it (`the scene file`, `mirror.file`). A file that does not
+/// each input with what names it (`the scene file`, [`scene_inputs`]). A file that does not
 /// exist yet is no input.
-pub fn output_is_input(p: &mut Problems, flag: &str, output: &Path, inputs: &[(String, &Path)]) {
-    for (what, input) in inputs {
-        if same_file::is_same_file(output, input).unwrap_or(false) {
-            let shown = output.display().to_string();
+pub fn output_is_input(flag: &str, output: &Path, inputs: &[(String, &Path)]) -> Vec<String> {
+    let shown = output.display().to_string();
+    inputs
+        .iter()
+        .filter(|(_, input)| same_file::is_same_file(output, input).unwrap_or(false))
+        .map(|(what, input)| {
             let named = input.display().to_string();
             let via = if named == shown {
                 String::new()
             } else {
                 format!(" {named:?}")
             };
-            p.push(
-                flag,
-                format!(
-                    "{shown:?} is {what}{via}: writing it would replace that input; choose another file"
-                ),
-            );
-        }
-    }
+            format!(
+                "{flag}: {shown:?} is {what}{via}: writing it would replace that input; choose another file"
+            )
+        })
+        .collect()
+}
+
+/// The files `scene` reads, named for [`output_is_input`] ("the scene's mirror.file").
+pub fn scene_inputs(scene: &LoadedScene) -> Vec<(String, &Path)> {
+    scene
+        .inputs
+        .iter()
+        .map(|(what, path)| (format!("the scene's {what}"), path.as_path()))
+        .collect()
 }
 
 /// Checks that `path` can be created: its directory exists and accepts a new file, and it

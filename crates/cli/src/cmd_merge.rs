@@ -27,7 +27,7 @@ pub fn run(args: MergeArgs) -> Result<(), Failure> {
             .iter()
             .map(|f| ("a shard being merged".to_string(), f.as_path()))
             .collect();
-        output_is_input(&mut p, "--output", output, &shards);
+        p.0.extend(output_is_input("--output", output, &shards));
     }
     let mut files = Vec::new();
     for path in &args.files {

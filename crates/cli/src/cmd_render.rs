@@ -1,13 +1,13 @@
 //! `katoptra render`: the omni image the rig records, per path class (docs/rendering.md).
 
 use crate::Failure;
-use crate::args::{Problems, memory_check, output_dir_problem, output_is_input};
+use crate::args::{Problems, memory_check, output_dir_problem, output_is_input, scene_inputs};
 use indicatif::{ProgressBar, ProgressStyle};
 use katoptra_estimate::film::render;
 use katoptra_output::image_out::{PngSettings, write_rendered};
 use katoptra_trace::render::{PixelWindow, RenderSettings, resampled_sensor};
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Debug, clap::Args)]
@@ -117,17 +117,10 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
         }
     };
     if let Some(scene) = scene.as_ref() {
-        // Not `Problems::default()`, which would repeat the global flags' problems.
-        let mut p = Problems(Vec::new());
-        let inputs: Vec<(String, &Path)> = scene
-            .inputs
-            .iter()
-            .map(|(what, path)| (format!("the scene's {what}"), path.as_path()))
-            .collect();
+        let inputs = scene_inputs(scene);
         for output in katoptra_output::image_out::rendered_paths(&args.output) {
-            output_is_input(&mut p, "-o", &output, &inputs);
+            lines.extend(output_is_input("-o", &output, &inputs));
         }
-        lines.extend(p.0);
     }
     if let Some(scene) = scene.as_mut() {
         let sensor = scene.rig.camera.sensor;

@@ -2,7 +2,8 @@
 
 use crate::Failure;
 use crate::args::{
-    FOOTPRINT_BYTES, Problems, SPOT_BYTES, check_writable, memory_check, output_is_input,
+    FOOTPRINT_BYTES, PROCESS_BASE_BYTES, Problems, SPOT_BYTES, check_writable, memory_check,
+    output_is_input,
 };
 use katoptra_analysis::metrics::{Family, MetricKind, viewpoint_rays};
 use katoptra_analysis::sweep::{OutputFormat, Shard, Sweep, SweepInput, prepare};
@@ -222,12 +223,11 @@ pub fn run(args: SweepArgs) -> Result<(), Failure> {
         });
     let format = sweep_output(&mut p, args.output.as_deref());
     if let Some(output) = &args.output {
-        output_is_input(
-            &mut p,
+        p.0.extend(output_is_input(
             "--output",
             output,
             &[("the scene file".to_string(), &args.scene)],
-        );
+        ));
     }
     let metrics: Vec<String> = args
         .metric
@@ -337,7 +337,7 @@ fn memory_problem(sweep: &Sweep, shard: Option<Shard>) -> Option<String> {
         &what,
         per_point
             .saturating_mul(in_flight)
-            .saturating_add(64_000_000),
+            .saturating_add(PROCESS_BASE_BYTES),
         &why,
     )
 }

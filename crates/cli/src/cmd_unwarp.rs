@@ -4,8 +4,8 @@
 
 use crate::Failure;
 use crate::args::{
-    Problems, bundled_scenes_dir, memory_check, output_dir_problem, output_is_input,
-    scene_not_found,
+    PROCESS_BASE_BYTES, Problems, bundled_scenes_dir, memory_check, output_dir_problem,
+    output_is_input, scene_inputs, scene_not_found,
 };
 use katoptra_analysis::unwarp::{
     FitOptions, ImageGeometry, OmniImage, PaperFocal, PaperModel, RgbImage, UnwarpModel, View,
@@ -99,7 +99,7 @@ const MAX_PIXELS: u64 = 1 << 28;
 /// 1507912 and 2275268 kB of address space). The base is the other commands' (a 64 x 64 px
 /// view of a 768 x 493 px PNG: 66796 kB resident); about 200 MB more of address space
 /// (273272 kB in all) are the threads' stacks and the allocator's arenas, mapped but unused.
-const BASE_BYTES: u64 = 64_000_000;
+const BASE_BYTES: u64 = PROCESS_BASE_BYTES;
 
 /// Bytes a pixel of the image while it is read, beyond its decoded samples: the RGB `f32`
 /// copy and the linear pixels (12 each; the decoded samples are freed before the second).
@@ -503,7 +503,7 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
     if let Some(scene) = &args.scene {
         inputs.push(("the scene file".to_string(), scene.as_path()));
     }
-    output_is_input(&mut p, "-o", &output, &inputs);
+    p.0.extend(output_is_input("-o", &output, &inputs));
     let input = match read_image(&args.image, |shown, header| {
         memory_check(
             shown,
@@ -535,12 +535,7 @@ pub fn run(args: UnwarpArgs) -> Result<(), Failure> {
         },
     };
     if let Some(scene) = &scene {
-        let read: Vec<(String, &Path)> = scene
-            .inputs
-            .iter()
-            .map(|(what, path)| (format!("the scene's {what}"), path.as_path()))
-            .collect();
-        output_is_input(&mut p, "-o", &output, &read);
+        p.0.extend(output_is_input("-o", &output, &scene_inputs(scene)));
     }
     // The image's pixel grid: the scene's sensor or a resampling of it.
     let mut geometry = None;

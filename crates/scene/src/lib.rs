@@ -244,8 +244,9 @@ fn integral_numbers_as_integers(v: &mut Value) {
     }
 }
 
-/// `a` is `b` or a path above it (`camera` for `camera.sensor.distance_mm`).
-fn is_ancestor_or_same(a: &str, b: &str) -> bool {
+/// `a` is `b` or a path above it (`camera` for `camera.sensor.distance_mm`, not
+/// `camera.sens`); the empty path is above every path.
+pub fn is_ancestor_or_same(a: &str, b: &str) -> bool {
     a.is_empty() || a == b || b.starts_with(&format!("{a}.")) || b.starts_with(&format!("{a}["))
 }
 
