@@ -19,7 +19,7 @@
 
 use crate::viewpoint::{ViewpointFit, WeightedLine, fit_lines};
 use katoptra_estimate::footprint::{angle_stats, class_directions_deg, class_fraction, quantiles};
-use katoptra_estimate::{SpotClassStats, spot_stats, unreached_solid_angle_bound_sr};
+use katoptra_estimate::{SpotClassStats, UnmeasuredClass, spot_stats, unmeasured_class};
 use katoptra_optics::math::wrap_angle;
 use katoptra_optics::{Rig, Vec2, Vec3};
 use katoptra_trace::backward::trace_pupil_sample;
@@ -725,11 +725,14 @@ pub fn evaluate(rig: &Rig, metrics: &[Metric], probe: &Probe, seed: u64) -> Eval
                             // No statistics: no ray of the class landed, or the ones that
                             // did carry no light (throughput 0), collecting exactly 0 sr.
                             None => {
-                                let landed = trace.counts.rays_of(class);
+                                let known = unmeasured_class(&trace, class);
+                                let dark = matches!(known, UnmeasuredClass::Dark { .. });
                                 match q {
-                                    SpotQuantity::Rays => c.set(i, Some(landed as f64)),
+                                    SpotQuantity::Rays => {
+                                        c.set(i, Some(trace.counts.rays_of(class) as f64))
+                                    }
                                     SpotQuantity::SolidAngle => c.set(i, Some(0.0)),
-                                    SpotQuantity::SolidAngleSe if landed > 0 => c.set(i, Some(0.0)),
+                                    SpotQuantity::SolidAngleSe if dark => c.set(i, Some(0.0)),
                                     _ => match empty.iter_mut().find(|(k, _)| *k == class) {
                                         Some((_, v)) => v.push(i),
                                         None => empty.push((class, vec![i])),
@@ -750,20 +753,21 @@ pub fn evaluate(rig: &Rig, metrics: &[Metric], probe: &Probe, seed: u64) -> Eval
                     }
                 }
                 for (class, idx) in empty {
-                    let why = match (
-                        trace.counts.rays_of(class),
-                        unreached_solid_angle_bound_sr(&trace),
-                    ) {
-                        (0, Some(bound)) => format!(
-                            "no {} ray of the world point reached the sensor (of {} traced: its solid angle is below {bound:.3e} sr at 95 % confidence)",
-                            class.name(),
-                            trace.rays_traced
+                    let why = match unmeasured_class(&trace, class) {
+                        UnmeasuredClass::Unreached {
+                            rays_traced,
+                            upper_95_sr: Some(bound),
+                        } => format!(
+                            "no {} ray of the world point reached the sensor (of {rays_traced} traced: its solid angle is below {bound:.3e} sr at 95 % confidence)",
+                            class.name()
                         ),
-                        (0, None) => format!(
+                        UnmeasuredClass::Unreached {
+                            upper_95_sr: None, ..
+                        } => format!(
                             "no {} ray of the world point reached the sensor",
                             class.name()
                         ),
-                        (landed, _) => format!(
+                        UnmeasuredClass::Dark { landed } => format!(
                             "the {landed} {} rays of the world point carry no light (throughput 0)",
                             class.name()
                         ),

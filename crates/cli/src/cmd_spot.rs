@@ -2,7 +2,7 @@
 
 use crate::Failure;
 use crate::args::{Problems, SPOT_BYTES, load, rays_memory_check};
-use katoptra_estimate::{SpotClassStats, spot_stats, unreached_solid_angle_bound_sr};
+use katoptra_estimate::{SpotClassStats, UnmeasuredClass, spot_stats, unmeasured_class};
 use katoptra_optics::Vec3;
 use katoptra_optics::math::direction_from_az_el;
 use katoptra_output::plot::Figure;
@@ -47,11 +47,11 @@ pub struct SpotArgs {
     pub plot: Option<PathBuf>,
 }
 
-/// One class's JSON: its statistics, or, for a class without them, its landed rays and a
-/// collected solid angle of 0 with what is known of it: exactly 0 when rays landed but carry
-/// no light (throughput 0); when none landed, unresolved (`solid_angle_se_sr` null) and below
-/// `solid_angle_upper_95_sr` ([`unreached_solid_angle_bound_sr`]).
-fn class_json(stats: Option<&SpotClassStats>, landed: u64, trace: &SpotTrace) -> Value {
+/// One class's JSON: its statistics, or, for a class without them ([`unmeasured_class`]),
+/// its landed rays and a collected solid angle of 0 with what is known of it: exactly 0 when
+/// rays landed but carry no light; when none landed, unresolved (`solid_angle_se_sr` null)
+/// and below `solid_angle_upper_95_sr`.
+fn class_json(stats: Option<&SpotClassStats>, class: PathClass, trace: &SpotTrace) -> Value {
     match stats {
         Some(s) => {
             let mut v = serde_json::to_value(s).unwrap_or(Value::Null);
@@ -61,10 +61,9 @@ fn class_json(stats: Option<&SpotClassStats>, landed: u64, trace: &SpotTrace) ->
             v
         }
         None => {
-            let (se, bound) = if landed > 0 {
-                (Some(0.0), None)
-            } else {
-                (None, unreached_solid_angle_bound_sr(trace))
+            let (landed, se, bound) = match unmeasured_class(trace, class) {
+                UnmeasuredClass::Dark { landed } => (landed, Some(0.0), None),
+                UnmeasuredClass::Unreached { upper_95_sr, .. } => (0, None, upper_95_sr),
             };
             json!({
                 "rays": landed, "solid_angle_sr": 0.0, "solid_angle_se_sr": se,
@@ -167,9 +166,9 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
         "probe_rays": trace.probe_rays,
         "sampled_solid_angle_sr": trace.region_solid_angle_sr,
         "classes": {
-            "direct": class_json(stats.direct.as_ref(), counts.rays_of(PathClass::Direct), &trace),
-            "ghost": class_json(stats.ghost.as_ref(), counts.rays_of(PathClass::Ghost), &trace),
-            "unreflected": class_json(stats.unreflected.as_ref(), counts.rays_of(PathClass::Unreflected), &trace),
+            "direct": class_json(stats.direct.as_ref(), PathClass::Direct, &trace),
+            "ghost": class_json(stats.ghost.as_ref(), PathClass::Ghost, &trace),
+            "unreflected": class_json(stats.unreflected.as_ref(), PathClass::Unreflected, &trace),
         },
         "fates": {
             "direct": counts.rays_of(PathClass::Direct),
@@ -253,16 +252,20 @@ pub fn run(args: SpotArgs) -> Result<(), Failure> {
                 s.ee50_px,
                 s.ee80_px
             ),
-            None => match (
-                counts.rays_of(class),
-                unreached_solid_angle_bound_sr(&trace),
-            ) {
-                (0, Some(bound)) => println!(
-                    "{name:<12} {:>9} {:>9.4e} sr at most (95 %): no ray of {} reached the sensor",
-                    0, bound, trace.rays_traced
+            None => match unmeasured_class(&trace, class) {
+                UnmeasuredClass::Unreached {
+                    rays_traced,
+                    upper_95_sr: Some(bound),
+                } => println!(
+                    "{name:<12} {:>9} {:>9.4e} sr at most (95 %): no ray of {rays_traced} reached the sensor",
+                    0, bound
                 ),
-                (0, None) => println!("{name:<12} {:>9}", 0),
-                (landed, _) => println!(
+                UnmeasuredClass::Unreached {
+                    upper_95_sr: None, ..
+                } => {
+                    println!("{name:<12} {:>9}", 0)
+                }
+                UnmeasuredClass::Dark { landed } => println!(
                     "{name:<12} {landed:>9}         0 sr: they carry no light (throughput 0)"
                 ),
             },

@@ -16,5 +16,6 @@ pub mod spot;
 pub use film::{Film, Layer, PixelSums, RenderedImage, render};
 pub use footprint::{AngleStats, FootprintClassStats, FootprintStats, footprint_stats};
 pub use spot::{
-    SpotClassStats, SpotStats, spot_class_stats, spot_stats, unreached_solid_angle_bound_sr,
+    SpotClassStats, SpotStats, UnmeasuredClass, spot_class_stats, spot_stats, unmeasured_class,
+    unreached_solid_angle_bound_sr,
 };

@@ -174,6 +174,34 @@ pub fn unreached_solid_angle_bound_sr(trace: &SpotTrace) -> Option<f64> {
     })
 }
 
+/// What is known of a landing class that has no statistics (no ray of it carries light).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum UnmeasuredClass {
+    /// `landed` rays of the class reached the sensor but carry no light (throughput 0): its
+    /// collected solid angle is exactly 0.
+    Dark { landed: u64 },
+    /// None of the `rays_traced` rays reached the sensor in the class: its solid angle is
+    /// unresolved, below `upper_95_sr` at 95 % confidence
+    /// ([`unreached_solid_angle_bound_sr`]; `None` without samples).
+    Unreached {
+        rays_traced: u64,
+        upper_95_sr: Option<f64>,
+    },
+}
+
+/// What is known of `class` in `trace` when [`spot_class_stats`] gives no statistics for it:
+/// the one place the spot table, the spot JSON and the sweep's metrics tell a dark class
+/// from an unreached one.
+pub fn unmeasured_class(trace: &SpotTrace, class: PathClass) -> UnmeasuredClass {
+    match trace.counts.rays_of(class) {
+        0 => UnmeasuredClass::Unreached {
+            rays_traced: trace.rays_traced,
+            upper_95_sr: unreached_solid_angle_bound_sr(trace),
+        },
+        landed => UnmeasuredClass::Dark { landed },
+    }
+}
+
 /// Statistics of one landing class of a traced spot (for a study that needs one class, it
 /// skips the others' passes and sorts).
 pub fn spot_class_stats(
