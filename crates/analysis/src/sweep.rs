@@ -2432,8 +2432,12 @@ fn header_difference(format: OutputFormat, a: &[String], b: &[String]) -> String
 
 /// Merges the shard files of one sweep (`(name, file)` pairs) into the text of the
 /// unsharded output. Every problem is returned at once: files from different sweeps or
-/// formats, rows outside their shard, duplicate and missing grid points.
-pub fn merge(files: &[(String, SweepFile)]) -> Result<String, Vec<String>> {
+/// formats, rows outside their shard, duplicate and missing grid points. `unreadable`
+/// counts the files given to merge that could not be read or parsed (the caller reports
+/// them): with any, the files that were read are still checked against one another, but
+/// grid points are not called missing (they may be in those files) and there is no output
+/// (`Err`, perhaps with no problem of its own).
+pub fn merge(files: &[(String, SweepFile)], unreadable: usize) -> Result<String, Vec<String>> {
     let mut problems = Vec::new();
     let Some((first_name, first)) = files.first() else {
         return Err(vec!["merge: no input files".into()]);
@@ -2506,6 +2510,9 @@ pub fn merge(files: &[(String, SweepFile)]) -> Result<String, Vec<String>> {
             "grid point {index} is in more than one file: {}",
             names.join(", ")
         ));
+    }
+    if unreadable > 0 {
+        return Err(problems);
     }
     let missing: Vec<usize> = (0..points).filter(|i| !by_index.contains_key(i)).collect();
     if !missing.is_empty() {

@@ -45,15 +45,54 @@ fn shards_of_mixed_sizes_merge_exactly() {
                 )
             })
             .collect();
-        assert_eq!(merge(&files).unwrap(), whole, "{format:?}");
+        assert_eq!(merge(&files, 0).unwrap(), whole, "{format:?}");
         // Without the last shard, the points 3, 7, 11 are missing.
-        let e = merge(&files[..2]).unwrap_err();
+        let e = merge(&files[..2], 0).unwrap_err();
         assert!(
             e.iter()
                 .any(|m| m.contains("missing 3 of 14 grid points: 3, 7, 11")),
             "{e:?}"
         );
+        // When the last shard was given but could not be read, its points are not called
+        // missing (they may be in it), and there is still no output.
+        assert_eq!(merge(&files[..2], 1), Err(vec![]), "{format:?}");
     }
+}
+
+/// With a shard that could not be read, the shards that were read are still checked
+/// against one another: one from another sweep, and rows outside their shard, are reported.
+#[test]
+fn shards_that_were_read_are_checked_beside_an_unreadable_one() {
+    let sweep = prepare(&input()).expect("valid sweep");
+    let other = prepare(&SweepInput {
+        metrics: vec!["viewpoint_chief_rms_mm".into()],
+        ..input()
+    })
+    .expect("valid sweep");
+    let shard = |index| Shard { index, count: 4 };
+    let file = |sweep: &katoptra_analysis::sweep::Sweep, s: Shard, claimed: Shard| {
+        let rows = sweep.run(Some(s), &|_, _| {});
+        parse_sweep_file(&sweep.render(OutputFormat::Csv, Some(claimed), &rows)).unwrap()
+    };
+    let files = vec![
+        ("a".to_string(), file(&sweep, shard(0), shard(0))),
+        ("b".to_string(), file(&other, shard(1), shard(1))),
+    ];
+    let e = merge(&files, 1).unwrap_err();
+    assert!(
+        e.iter()
+            .any(|m| m.starts_with("b: not from the same sweep as a")),
+        "{e:?}"
+    );
+    let files = vec![
+        ("a".to_string(), file(&sweep, shard(0), shard(0))),
+        ("c".to_string(), file(&sweep, shard(1), shard(2))),
+    ];
+    let e = merge(&files, 1).unwrap_err();
+    assert_eq!(
+        e,
+        vec!["c: rows 1, 5, 9, 13 do not belong to its shard 2/4".to_string()]
+    );
 }
 
 #[test]

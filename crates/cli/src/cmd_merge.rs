@@ -30,12 +30,19 @@ pub fn run(args: MergeArgs) -> Result<(), Failure> {
         p.0.extend(output_is_input("--output", output, &shards));
     }
     let mut files = Vec::new();
+    let mut unreadable = 0;
     for path in &args.files {
         let name = path.display().to_string();
         match std::fs::read_to_string(path) {
-            Err(e) => p.0.push(format!("{name}: cannot read: {e}")),
+            Err(e) => {
+                unreadable += 1;
+                p.0.push(format!("{name}: cannot read: {e}"));
+            }
             Ok(text) => match parse_sweep_file(&text) {
-                Err(es) => p.0.extend(es.into_iter().map(|e| format!("{name}: {e}"))),
+                Err(es) => {
+                    unreadable += 1;
+                    p.0.extend(es.into_iter().map(|e| format!("{name}: {e}")));
+                }
                 Ok(f) => {
                     if let Some(out) = format
                         && f.format != out
@@ -51,10 +58,25 @@ pub fn run(args: MergeArgs) -> Result<(), Failure> {
             },
         }
     }
+    // The files that were read are checked against one another even when others were not,
+    // so that every problem shows at once.
+    let merged = if files.is_empty() {
+        None
+    } else {
+        match merge(&files, unreadable) {
+            Ok(text) => Some(text),
+            Err(es) => {
+                p.0.extend(es);
+                None
+            }
+        }
+    };
     if !p.0.is_empty() {
         return Err(Failure::Input(p.0));
     }
-    let text = merge(&files).map_err(Failure::Input)?;
+    let Some(text) = merged else {
+        return Err(Failure::Internal(anyhow::anyhow!("no shard was merged")));
+    };
     let Some(output) = &args.output else {
         return Err(Failure::Internal(anyhow::anyhow!("no output file")));
     };

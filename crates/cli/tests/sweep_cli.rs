@@ -291,6 +291,25 @@ fn shards_merge_into_exactly_the_unsharded_output() {
         e.contains("not from the same sweep") && e.contains("command") && e.contains("seed"),
         "{e}"
     );
+    // A shard that cannot be read does not hide the other sweep's shard, and the points it
+    // may hold are not called missing.
+    let absent = path_str(&dir.path().join("absent.csv"));
+    let o = katoptra(&[
+        "merge",
+        &p0,
+        &absent,
+        &path_str(&other),
+        "-o",
+        &path_str(&bad),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains(&format!("{absent}: cannot read"))
+            && e.contains("not from the same sweep")
+            && !e.contains("missing"),
+        "{e}"
+    );
     // CSV shards into a JSON file: refused.
     let o = katoptra(&["merge", &p0, "-o", &path_str(&dir.path().join("x.json"))]);
     assert_eq!(o.status.code(), Some(2));
