@@ -205,6 +205,36 @@ fn non_finite_problem(
     ))
 }
 
+/// A note on the negative values of a linear (EXR) image, when it has any: the count, and
+/// the most negative (its pixel, channel and value). They are kept and resampled as they are,
+/// as a linear resampler must (a filter's negative lobes or a denoiser's undershoot cancel
+/// part of their neighbours' light); the PNG the view is written to then clips what is below
+/// 0 to black, as it clips what is above 1 to white (`image_out::srgb_oetf`). Before, every
+/// negative value was raised to 0 before resampling, adding light, without a word.
+fn negative_note(
+    shown: &str,
+    pixels: &[[f32; 3]],
+    width: u32,
+    offset: [u32; 2],
+    names: [&str; 3],
+) -> Option<String> {
+    let count = pixels.iter().filter(|p| p.iter().any(|&c| c < 0.0)).count();
+    let (i, k, v) = pixels
+        .iter()
+        .enumerate()
+        .flat_map(|(i, p)| p.iter().enumerate().map(move |(k, &c)| (i, k, c)))
+        .filter(|&(_, _, c)| c < 0.0)
+        .min_by(|a, b| a.2.total_cmp(&b.2))?;
+    let w = width.max(1) as usize;
+    Some(format!(
+        "note: {shown}: {count} of {} pixels have a negative value, the most negative at pixel ({}, {}) ({} = {v}); they are resampled as they are, and the PNG clips the view's values below 0 to black",
+        pixels.len(),
+        (i % w) as u64 + u64::from(offset[0]),
+        (i / w) as u64 + u64::from(offset[1]),
+        names[k]
+    ))
+}
+
 fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
     use exr::prelude::*;
     let image = read()
@@ -239,7 +269,7 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
             }
         },
     };
-    let mut pixels: Vec<[f32; 3]> = (0..w * h)
+    let pixels: Vec<[f32; 3]> = (0..w * h)
         .map(|i| std::array::from_fn(|k| rgb[k][i]))
         .collect();
     drop(rgb);
@@ -258,8 +288,8 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
     if let Some(problem) = non_finite_problem(shown, &pixels, w as u32, offset, names) {
         return Err(problem);
     }
-    for c in pixels.iter_mut().flatten() {
-        *c = c.max(0.0);
+    if let Some(note) = negative_note(shown, &pixels, w as u32, offset, names) {
+        eprintln!("{note}");
     }
     let image = RgbImage::from_pixels(w as u32, h as u32, pixels)
         .ok_or_else(|| format!("{shown}: the image has no pixels"))?;

@@ -565,6 +565,51 @@ fn an_image_with_non_finite_pixels_is_refused() {
     ok(&unwarp());
 }
 
+/// An EXR's negative values are resampled as they are (linear resampling), and a note names
+/// them: a grey image whose odd columns are -0.5 unwarps darker than the same image with
+/// those columns at 0. Before, negatives were raised to 0 before resampling, silently, and
+/// the two views were identical.
+#[test]
+fn an_exrs_negative_values_are_resampled_as_they_are() {
+    let dir = tempfile::tempdir().unwrap();
+    let view = |value: f32, name: &str| {
+        let exr = dir.path().join(format!("{name}.exr"));
+        let img = image::Rgb32FImage::from_fn(96, 62, |x, _| {
+            image::Rgb(if x % 2 == 1 { [value; 3] } else { [0.5; 3] })
+        });
+        img.save(&exr).unwrap();
+        let png = dir.path().join(format!("{name}.png"));
+        let out = katoptra(&[
+            "unwarp",
+            exr.to_str().unwrap(),
+            "--scene",
+            FIG3,
+            "--panorama",
+            "--width",
+            "360",
+            "-o",
+            png.to_str().unwrap(),
+        ]);
+        ok(&out);
+        let sum: u64 = image::open(&png)
+            .unwrap()
+            .to_rgb8()
+            .pixels()
+            .map(|p| u64::from(p[0]))
+            .sum();
+        (sum, stderr(&out))
+    };
+    let (zero, quiet) = view(0.0, "zero");
+    let (negative, note) = view(-0.5, "negative");
+    assert!(!quiet.contains("negative"), "{quiet}");
+    assert!(
+        note.contains("2976 of 5952 pixels have a negative value, the most negative at pixel (1, 0) (R = -0.5)"),
+        "{note}"
+    );
+    assert!(zero > 0, "the view sees the image");
+    assert!(negative < zero, "{negative} is not darker than {zero}");
+}
+
 /// Under an address-space limit (`ulimit -v`, here 4 GB) an image or a view too large for it
 /// is an input error on the image or on `--width/--height`, with the estimate, nothing
 /// written: before, a 20000 x 12838 px grey PNG aborted with "memory allocation of
