@@ -315,6 +315,19 @@ pub fn machine_memory_bytes() -> Option<Memory> {
     (m.total > 0).then_some(m)
 }
 
+/// Limits every mesh BVH build of this process to its total memory
+/// ([`machine_memory_bytes`]), so that a mesh too large for it is an input error naming its
+/// scene field, not an allocation failure that aborts the process
+/// (`katoptra_optics::mirror::limit_mesh_builds`). Nothing when the memory is unknown.
+pub fn limit_mesh_builds() {
+    if let Some(m) = machine_memory_bytes() {
+        katoptra_optics::mirror::limit_mesh_builds(katoptra_optics::mirror::MeshBuildLimit {
+            bytes: m.total,
+            name: m.total_text(),
+        });
+    }
+}
+
 /// Whether a run that needs about `needed` bytes at its peak fits this machine: an input
 /// problem (on `flag`) when it exceeds the total memory; when it exceeds only what is
 /// available now, a warning on stderr. `what` names the run ("a render of 768 x 493 px").

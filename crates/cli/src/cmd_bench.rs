@@ -392,6 +392,19 @@ fn settings(args: &BenchArgs) -> Result<Settings, Failure> {
             &format!("{films} films of {} bytes a pixel", per_px / films),
         ));
     }
+    // The mesh case's BVH within the memory the process may use (`MeshMirror::new` would
+    // refuse it too, but only when the case runs, after the others have printed).
+    if let Some((az, h)) = mesh_segments
+        && (args.cases.is_empty() || args.cases.iter().any(|c| c == "trace_mesh"))
+    {
+        let soup = wl::peer_cone().tessellate(az, h);
+        if let Err(e) = katoptra_optics::mirror::check_mesh_build(&soup.vertices, &soup.indices) {
+            p.push(
+                "--mesh-segments",
+                format!("the trace_mesh case's {az} x {h} cone: {e}"),
+            );
+        }
+    }
     match (reps, mesh_segments, bundle_rays, render_px, render_spp) {
         (Some(reps), Some(mesh_segments), Some(bundle_rays), Some(render_px), Some(render_spp))
             if p.0.is_empty() =>

@@ -180,6 +180,7 @@ fn main() -> ExitCode {
         global.push("--threads", e);
     }
     args::set_global_problems(global.0);
+    args::limit_mesh_builds();
     let result = match cli.command {
         Command::Check(a) => cmd_check::run(a),
         Command::Schema => args::Problems::default().into_result().map(|()| {

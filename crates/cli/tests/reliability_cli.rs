@@ -800,6 +800,57 @@ fn runs_beyond_the_address_space_limit_are_input_errors() {
     assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
 }
 
+/// Under an address-space limit (`ulimit -v`, here 2 GB) a mesh mirror whose BVH build
+/// would exceed it is an input error on the scene field that sized it (or on `bench
+/// --mesh-segments`), with the estimate, found before the build's peak; before, `check` of
+/// the Figure 3 scene tessellated 4096 x 128 aborted under a 4 GB limit (and took 13.5 GB
+/// and 104 s without one). A mesh that fits still builds.
+#[cfg(target_os = "linux")]
+#[test]
+fn meshes_beyond_the_address_space_limit_are_input_errors() {
+    if mem_total_kb() < 3_000_000 {
+        eprintln!(
+            "skipped: this machine's memory, not the 2 GB address-space limit, is the smaller"
+        );
+        return;
+    }
+    let limited = |args: &str| {
+        Command::new("sh")
+            .arg("-c")
+            .arg(format!("ulimit -v 2000000 && exec \"$0\" {args}"))
+            .arg(env!("CARGO_BIN_EXE_katoptra"))
+            .current_dir(root())
+            .output()
+            .expect("run katoptra under sh")
+    };
+    let mesh = |az: u32, h: u32| {
+        format!(
+            "--set mirror.representation=mesh --set mirror.mesh.azimuth_segments={az} --set mirror.mesh.meridional_segments={h}"
+        )
+    };
+    let limit = "more than the 2.0 GB address-space limit (ulimit -v)";
+    for (args, needle) in [
+        (
+            format!("check {FIG3} {}", mesh(2048, 128)),
+            "mirror.mesh: the tessellation failed: building its BVH needs about 5.0 GB of memory (522240 triangles cut into 10357280 BVH leaves",
+        ),
+        (
+            "bench --case trace_mesh --mesh-segments 2048x128".to_string(),
+            "--mesh-segments: the trace_mesh case's 2048 x 128 cone: building its BVH needs about 5.0 GB",
+        ),
+    ] {
+        let out = limited(&args);
+        let e = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args}: {e}");
+        assert!(e.contains(needle) && e.contains(limit), "{args}: {e}");
+        assert!(e.contains("1 problem found"), "{args}: {e}");
+        assert!(out.stdout.is_empty(), "{args}");
+    }
+    // Within the limit it builds.
+    let out = limited(&format!("check {FIG3} {}", mesh(512, 64)));
+    assert_eq!(out.status.code(), Some(0), "{}", stderr(&out));
+}
+
 /// `bench --mesh-segments` beyond what memory holds is an input error, not an allocation
 /// failure.
 #[test]

@@ -766,12 +766,68 @@ impl Traversal {
     }
 }
 
+/// The mesh's bounding radius about the origin (at least `1e-300`), the scale of
+/// [`MIN_FRAGMENT`] and [`BOX_PAD`].
+fn mesh_scale(vertices: &[Vec3]) -> f64 {
+    vertices
+        .iter()
+        .map(|v| v.norm())
+        .fold(0.0, f64::max)
+        .max(1e-300)
+}
+
+/// Peak bytes building the fragment BVH takes a leaf, all told: the leaves' boxes and
+/// triangle numbers, parry's binned builder (its node vector and refit buffers, grown by
+/// doubling: most of the peak, docs/performance.md, "Mesh size and memory") and the wide
+/// nodes made from its tree. Measured on the heap (a counting allocator's peak, the soup's
+/// buffers included, `crates/optics/tests/mesh_build_limit.rs` for one size), 2026-12-25,
+/// for the 106.6-degree cone of 40 mm at ten tessellations from 64 x 8 (7,708 leaves) to
+/// 2048 x 128 (10,357,280): 418 to 457 bytes a leaf (443 at 512 x 64, 436 at 2048 x 128).
+/// The heap, not the resident set, is what an address-space limit (`ulimit -v`) counts: a
+/// doubled vector's capacity is reserved whether or not it is touched, and the resident set
+/// was 390 to 408 bytes a leaf (`/usr/bin/time -f %M` of `katoptra bench --case trace_mesh
+/// --threads 1 --reps 1 --bundle-rays 1000 --mesh-segments AZxH`, 512 x 64 to 4096 x 256).
+/// Rounded up to 480, 5 % above the largest.
+pub(crate) const BUILD_BYTES_PER_LEAF: u64 = 480;
+
+/// The number of leaves (triangle fragments) [`ParryMesh::new`] would build for the
+/// triangles `indices` of `vertices`: the same fragmenting, counted, not kept, so that a mesh
+/// too large to build is known before its boxes are allocated.
+pub(crate) fn fragment_count(vertices: &[Vec3], indices: &[[u32; 3]]) -> usize {
+    let min_size = MIN_FRAGMENT * mesh_scale(vertices);
+    let mut boxes = Vec::new();
+    indices
+        .iter()
+        .map(|t| {
+            boxes.clear();
+            fragments(t.map(|i| vertices[i as usize]), min_size, &mut boxes);
+            boxes.len()
+        })
+        .sum()
+}
+
+/// Why [`ParryMesh::new`] built no tree.
+#[derive(Debug)]
+pub(crate) enum BuildError {
+    /// parry refused the leaves.
+    Bvh(String),
+    /// The mesh makes `leaves` fragments, more than the build was allowed.
+    TooManyLeaves { leaves: usize },
+}
+
 /// The fragment boxes of every triangle of the mesh (padded by [`BOX_PAD`]), the triangle
-/// each fragment belongs to, and the triangles prepared for the ray test.
-fn fragment_leaves(vertices: &[Vec3], indices: &[[u32; 3]]) -> (Vec<Aabb>, Vec<u32>, Vec<Tri>) {
-    let scale = vertices.iter().map(|v| v.norm()).fold(0.0, f64::max);
-    let min_size = MIN_FRAGMENT * scale.max(1e-300);
-    let pad = Vec3::repeat(BOX_PAD * scale.max(1e-300));
+/// each fragment belongs to, and the triangles prepared for the ray test; or, once there are
+/// more than `max_leaves`, the number there are in all (the rest counted, not kept, so that
+/// what was allocated stays a fraction of what the build would have taken).
+type Leaves = (Vec<Aabb>, Vec<u32>, Vec<Tri>);
+fn fragment_leaves(
+    vertices: &[Vec3],
+    indices: &[[u32; 3]],
+    max_leaves: usize,
+) -> Result<Leaves, usize> {
+    let scale = mesh_scale(vertices);
+    let min_size = MIN_FRAGMENT * scale;
+    let pad = Vec3::repeat(BOX_PAD * scale);
     let mut boxes = Vec::new();
     let mut leaves = Vec::new();
     let mut fragment_triangle = Vec::new();
@@ -785,26 +841,34 @@ fn fragment_leaves(vertices: &[Vec3], indices: &[[u32; 3]]) -> (Vec<Aabb>, Vec<u
         });
         boxes.clear();
         fragments([a, b, c], min_size, &mut boxes);
+        if leaves.len() + boxes.len() > max_leaves {
+            return Err(leaves.len() + fragment_count(vertices, &indices[k..]));
+        }
         for (lo, hi) in &boxes {
             leaves.push(Aabb::new(to_parry(&(lo - pad)), to_parry(&(hi + pad))));
             fragment_triangle.push(k as u32);
         }
     }
-    (leaves, fragment_triangle, tris)
+    Ok((leaves, fragment_triangle, tris))
 }
 
 impl ParryMesh {
     /// The fragment BVH of the triangles `indices` of `vertices` (every index below
-    /// `vertices.len()`, as `MeshMirror::new` checks).
-    pub(crate) fn new(vertices: &[Vec3], indices: &[[u32; 3]]) -> Result<Self, String> {
+    /// `vertices.len()`, as `MeshMirror::new` checks), of at most `max_leaves` leaves.
+    pub(crate) fn new(
+        vertices: &[Vec3],
+        indices: &[[u32; 3]],
+        max_leaves: usize,
+    ) -> Result<Self, BuildError> {
         // parry's `TriMesh::new` (without flags) refuses only an empty index buffer.
         if indices.is_empty() {
-            return Err("no triangles".to_string());
+            return Err(BuildError::Bvh("no triangles".to_string()));
         }
-        let (leaves, fragment_triangle, tris) = fragment_leaves(vertices, indices);
+        let (leaves, fragment_triangle, tris) = fragment_leaves(vertices, indices, max_leaves)
+            .map_err(|leaves| BuildError::TooManyLeaves { leaves })?;
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
         drop(leaves);
-        let wide = WideBvh::from_parry(bvh, &fragment_triangle)?;
+        let wide = WideBvh::from_parry(bvh, &fragment_triangle).map_err(BuildError::Bvh)?;
         Ok(Self {
             stock: OnceLock::new(),
             wide,
@@ -1140,8 +1204,18 @@ mod tests {
     fn wide_bvh_finds_what_parrys_traversal_finds() {
         let soup =
             MirrorShape::Cone(Cone::new(106.6_f64.to_radians(), 40.0, 0.0)).tessellate(512, 64);
-        let mesh = ParryMesh::new(&soup.vertices, &soup.indices).unwrap();
-        let (leaves, frag, tris) = fragment_leaves(&soup.vertices, &soup.indices);
+        let mesh = ParryMesh::new(&soup.vertices, &soup.indices, usize::MAX).unwrap();
+        let (leaves, frag, tris) =
+            fragment_leaves(&soup.vertices, &soup.indices, usize::MAX).unwrap();
+        // The counting pass counts what is made, and a build allowed one leaf fewer stops
+        // with the count of all of them.
+        let n = leaves.len();
+        assert_eq!(fragment_count(&soup.vertices, &soup.indices), n);
+        assert_eq!(
+            fragment_leaves(&soup.vertices, &soup.indices, n - 1).err(),
+            Some(n)
+        );
+        assert!(fragment_leaves(&soup.vertices, &soup.indices, n).is_ok());
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
         let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
         let (mut hits, mut ties, mut aligned) = (0, 0, 0);
@@ -1303,7 +1377,7 @@ mod tests {
         ];
         let mut rng = rand_pcg::Pcg64::seed_from_u64(8);
         for (case, (vertices, indices)) in cases.iter().enumerate() {
-            let mesh = ParryMesh::new(vertices, indices).unwrap();
+            let mesh = ParryMesh::new(vertices, indices, usize::MAX).unwrap();
             let mut hits = 0;
             for i in 0..2_000 {
                 let origin = uniform_in(&mut rng, [-1.0, -1.0, 2.0], [2.0, 2.0, 3.0]);
@@ -1315,7 +1389,7 @@ mod tests {
             assert!(hits > 200, "case {case}: {hits} hits");
         }
         assert_eq!(
-            ParryMesh::new(&square, &[[0, 1, 2]])
+            ParryMesh::new(&square, &[[0, 1, 2]], usize::MAX)
                 .unwrap()
                 .wide
                 .nodes
@@ -1385,7 +1459,7 @@ mod tests {
     fn fragment_bvh_finds_what_parry_finds() {
         let soup =
             MirrorShape::Cone(Cone::new(106.6_f64.to_radians(), 40.0, 0.0)).tessellate(128, 16);
-        let mesh = ParryMesh::new(&soup.vertices, &soup.indices).unwrap();
+        let mesh = ParryMesh::new(&soup.vertices, &soup.indices, usize::MAX).unwrap();
         assert!(mesh.fragment_count() > soup.indices.len());
         let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
         let mut hits = 0;

@@ -3,7 +3,8 @@
 
 use super::{MirrorHit, SurfaceSide, T_EPSILON, TriangleSoup};
 use crate::math::{Ray, Vec3};
-use crate::parry_adapter::{CastRay, ParryMesh};
+use crate::parry_adapter::{BUILD_BYTES_PER_LEAF, BuildError, CastRay, ParryMesh, fragment_count};
+use std::sync::OnceLock;
 
 /// Offset (mm) at which mesh ray casts start; see `MeshMirror::intersect`.
 const MESH_T_OFFSET: f64 = 1e-7;
@@ -63,6 +64,64 @@ pub enum MeshError {
     NormalCount { normals: usize, vertices: usize },
     #[error("the BVH could not be built: {0}")]
     Bvh(String),
+    #[error(
+        "building its BVH needs about {:.1} GB of memory ({triangles} triangles cut into {leaves} BVH leaves, {BUILD_BYTES_PER_LEAF} bytes a leaf at the build's peak), more than {limit}",
+        *bytes as f64 / 1e9
+    )]
+    TooLarge {
+        triangles: usize,
+        leaves: usize,
+        bytes: u64,
+        limit: String,
+    },
+}
+
+/// The memory a mesh's BVH build may take ([`limit_mesh_builds`]): its bytes, and its name
+/// for a message ("the 4.0 GB address-space limit (ulimit -v)").
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct MeshBuildLimit {
+    pub bytes: u64,
+    pub name: String,
+}
+
+static BUILD_LIMIT: OnceLock<MeshBuildLimit> = OnceLock::new();
+
+/// Sets, once for the process, the memory any [`MeshMirror::new`] may take to build its
+/// BVH: a mesh whose build would need more (`leaves x BUILD_BYTES_PER_LEAF`, counted before
+/// anything of its size is allocated) is [`MeshError::TooLarge`] instead of an allocation
+/// failure that aborts the process. The command line sets it from the machine's memory; a
+/// library user who does not is unlimited. `false` (and no change) when it was set before.
+pub fn limit_mesh_builds(limit: MeshBuildLimit) -> bool {
+    BUILD_LIMIT.set(limit).is_ok()
+}
+
+/// The peak memory (bytes) building the BVH of a mesh of `leaves` fragments takes, about.
+pub fn mesh_build_peak_bytes(leaves: usize) -> u64 {
+    (leaves as u64).saturating_mul(BUILD_BYTES_PER_LEAF)
+}
+
+/// [`MeshError::TooLarge`] when building the BVH of the triangles `indices` of `vertices`
+/// (every index below `vertices.len()`) would take more than the process's
+/// [`limit_mesh_builds`]; its leaves are counted only when a limit is set. For a caller that
+/// wants to know before it builds (`katoptra bench --mesh-segments`; a full counting pass,
+/// a few per cent of the build's time). [`MeshMirror::new`] checks it as it builds, and
+/// has then allocated at most about a quarter of what the build would take (the leaves'
+/// boxes and triangle numbers, 52 bytes a leaf in vectors grown by doubling).
+pub fn check_mesh_build(vertices: &[Vec3], indices: &[[u32; 3]]) -> Result<(), MeshError> {
+    let Some(limit) = BUILD_LIMIT.get() else {
+        return Ok(());
+    };
+    let leaves = fragment_count(vertices, indices);
+    let bytes = mesh_build_peak_bytes(leaves);
+    if bytes > limit.bytes {
+        return Err(MeshError::TooLarge {
+            triangles: indices.len(),
+            leaves,
+            bytes,
+            limit: limit.name.clone(),
+        });
+    }
+    Ok(())
 }
 
 /// Buffers [`MeshMirror::intersect_many`] reuses between calls, so that a batch of casts
@@ -186,7 +245,19 @@ impl MeshMirror {
                 };
             }
         }
-        let parry = ParryMesh::new(&vertices, &indices).map_err(MeshError::Bvh)?;
+        let limit = BUILD_LIMIT.get();
+        let max_leaves = limit.map_or(usize::MAX, |l| {
+            usize::try_from(l.bytes / BUILD_BYTES_PER_LEAF).unwrap_or(usize::MAX)
+        });
+        let parry = ParryMesh::new(&vertices, &indices, max_leaves).map_err(|e| match e {
+            BuildError::Bvh(e) => MeshError::Bvh(e),
+            BuildError::TooManyLeaves { leaves } => MeshError::TooLarge {
+                triangles: indices.len(),
+                leaves,
+                bytes: mesh_build_peak_bytes(leaves),
+                limit: limit.map_or_else(String::new, |l| l.name.clone()),
+            },
+        })?;
         Ok(Self {
             parry,
             bounding_radius: scale,

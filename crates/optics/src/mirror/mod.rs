@@ -14,7 +14,10 @@ mod tessellate;
 
 pub use crate::parry_adapter::MAX_TRIANGLE_FRAGMENTS;
 pub use cone::Cone;
-pub use mesh::{MeshCastScratch, MeshError, MeshHeapBytes, MeshMirror, MeshNormals};
+pub use mesh::{
+    MeshBuildLimit, MeshCastScratch, MeshError, MeshHeapBytes, MeshMirror, MeshNormals,
+    check_mesh_build, limit_mesh_builds, mesh_build_peak_bytes,
+};
 pub use plane::PlaneMirror;
 pub use quadric::{Quadric, QuadricKind};
 pub use tessellate::TriangleSoup;

@@ -1,0 +1,119 @@
+//! `limit_mesh_builds`: a mesh whose BVH build would take more memory than the process may
+//! use is `MeshError::TooLarge`, found while the leaves are made, before the build's peak.
+//! Checked against a second method, a global allocator that records the heap's peak: the
+//! estimate (`mesh_build_peak_bytes`, 480 bytes a leaf) bounds what an unlimited build
+//! really takes, and a refused build stays far below its limit. Its own test binary and one
+//! test function, because the limit is set once for the process and the peak is the
+//! process's.
+// A global allocator is an `unsafe impl`; this one only counts and forwards to `System`.
+#![allow(unsafe_code)]
+
+use katoptra_optics::MirrorShape;
+use katoptra_optics::mirror::{
+    Cone, MeshBuildLimit, MeshError, MeshMirror, MeshNormals, check_mesh_build, limit_mesh_builds,
+    mesh_build_peak_bytes,
+};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicI64, Ordering};
+
+struct PeakBytes;
+
+static LIVE: AtomicI64 = AtomicI64::new(0);
+static PEAK: AtomicI64 = AtomicI64::new(0);
+
+fn grew(by: i64) {
+    let now = LIVE.fetch_add(by, Ordering::Relaxed) + by;
+    PEAK.fetch_max(now, Ordering::Relaxed);
+}
+
+// SAFETY: every method forwards to `System` with the caller's arguments unchanged; the
+// counters are atomics and never affect the memory handed out.
+unsafe impl GlobalAlloc for PeakBytes {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        grew(layout.size() as i64);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        LIVE.fetch_sub(layout.size() as i64, Ordering::Relaxed);
+        // SAFETY: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        grew(new_size as i64 - layout.size() as i64);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: PeakBytes = PeakBytes;
+
+/// The result of `f` and the most the heap grew above its level before `f` while it ran.
+fn peak_of<T>(f: impl FnOnce() -> T) -> (T, i64) {
+    let before = LIVE.load(Ordering::Relaxed);
+    PEAK.store(before, Ordering::Relaxed);
+    let out = f();
+    (out, PEAK.load(Ordering::Relaxed) - before)
+}
+
+#[test]
+fn a_mesh_beyond_the_build_limit_is_refused_before_its_peak() {
+    let cone = MirrorShape::Cone(Cone::new(106.6f64.to_radians(), 40.0, 0.0));
+    let soup = || cone.tessellate(256, 32);
+    // Unlimited: the build's real heap peak (447 bytes a leaf when the estimate was set) is
+    // within the estimate of 480 a leaf, and no more than a third below it: an estimate far
+    // above what builds take would refuse meshes that fit.
+    assert!(check_mesh_build(&soup().vertices, &soup().indices).is_ok());
+    let s = soup();
+    let soup_bytes = (s.vertices.capacity() + s.normals.capacity()) as i64 * 24
+        + s.indices.capacity() as i64 * 12;
+    let (mirror, peak) = peak_of(|| MeshMirror::new(s, MeshNormals::Interpolated, false));
+    let mirror = mirror.expect("a valid mesh");
+    let leaves = mirror.bvh_fragment_count();
+    let estimate = mesh_build_peak_bytes(leaves) as i64;
+    let peak = peak + soup_bytes;
+    assert!(
+        peak <= estimate && 3 * peak >= 2 * estimate,
+        "the build of {leaves} leaves peaked at {peak} bytes on the heap; estimated {estimate}"
+    );
+    let triangles = mirror.triangle_count();
+    drop(mirror);
+
+    // Limited to a byte less than the estimate: refused, with the leaves the build made.
+    let limit = MeshBuildLimit {
+        bytes: estimate as u64 - 1,
+        name: "the test's limit".into(),
+    };
+    assert!(limit_mesh_builds(limit.clone()));
+    assert!(
+        !limit_mesh_builds(MeshBuildLimit {
+            bytes: u64::MAX,
+            name: "another".into()
+        }),
+        "the limit is set once"
+    );
+    let s = soup();
+    let (refused, peak) = peak_of(|| MeshMirror::new(s, MeshNormals::Interpolated, false));
+    let expected = MeshError::TooLarge {
+        triangles,
+        leaves,
+        bytes: estimate as u64,
+        limit: limit.name.clone(),
+    };
+    assert_eq!(refused.err(), Some(expected.clone()));
+    assert!(
+        peak + soup_bytes <= estimate / 3,
+        "a refused build took {peak} bytes besides the soup's {soup_bytes}; its build {estimate}"
+    );
+    // The counting pass finds the same leaves; a mesh within the limit still builds.
+    assert_eq!(
+        check_mesh_build(&soup().vertices, &soup().indices),
+        Err(expected)
+    );
+    let small = MeshMirror::new(cone.tessellate(64, 8), MeshNormals::Interpolated, false)
+        .expect("within the limit");
+    assert!(mesh_build_peak_bytes(small.bvh_fragment_count()) <= limit.bytes);
+}
