@@ -363,8 +363,7 @@ fn settings(args: &BenchArgs) -> Result<Settings, Failure> {
                     "--mesh-segments",
                     format!(
                         "expected AZxH with AZ >= 3, H >= 1 and AZ * H <= {MAX_MESH_QUADS} \
-                         (about 2 million triangles; the BVH's fragments take about 1 kB \
-                         each), got {text:?}"
+                         (about 2 million triangles), got {text:?}"
                     ),
                 );
             }

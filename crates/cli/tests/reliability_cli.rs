@@ -832,7 +832,7 @@ fn meshes_beyond_the_address_space_limit_are_input_errors() {
     for (args, needle) in [
         (
             format!("check {FIG3} {}", mesh(2048, 128)),
-            "mirror.mesh: the tessellation failed: building its BVH needs about 5.0 GB of memory (522240 triangles cut into 10357280 BVH leaves",
+            "mirror.mesh: the tessellated mesh: building its BVH needs about 5.0 GB of memory (522240 triangles cut into 10357280 BVH leaves",
         ),
         (
             "bench --case trace_mesh --mesh-segments 2048x128".to_string(),

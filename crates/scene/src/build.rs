@@ -608,7 +608,7 @@ fn build_mirror(cx: &mut Ctx, m: &MirrorSpec) -> Option<(Mirror, Nearest)> {
                             })
                         }
                         Err(e) => {
-                            cx.err("mirror.mesh", format!("the tessellation failed: {e}"));
+                            cx.err("mirror.mesh", format!("the tessellated mesh: {e}"));
                             None
                         }
                     }
