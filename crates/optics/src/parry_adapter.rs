@@ -806,25 +806,9 @@ pub(crate) fn fragment_count(vertices: &[Vec3], indices: &[[u32; 3]]) -> usize {
         .sum()
 }
 
-/// Why [`ParryMesh::new`] built no tree.
-#[derive(Debug)]
-pub(crate) enum BuildError {
-    /// parry refused the leaves.
-    Bvh(String),
-    /// The mesh makes `leaves` fragments, more than the build was allowed.
-    TooManyLeaves { leaves: usize },
-}
-
 /// The fragment boxes of every triangle of the mesh (padded by [`BOX_PAD`]), the triangle
-/// each fragment belongs to, and the triangles prepared for the ray test; or, once there are
-/// more than `max_leaves`, the number there are in all (the rest counted, not kept, so that
-/// what was allocated stays a fraction of what the build would have taken).
-type Leaves = (Vec<Aabb>, Vec<u32>, Vec<Tri>);
-fn fragment_leaves(
-    vertices: &[Vec3],
-    indices: &[[u32; 3]],
-    max_leaves: usize,
-) -> Result<Leaves, usize> {
+/// each fragment belongs to, and the triangles prepared for the ray test.
+fn fragment_leaves(vertices: &[Vec3], indices: &[[u32; 3]]) -> (Vec<Aabb>, Vec<u32>, Vec<Tri>) {
     let scale = mesh_scale(vertices);
     let min_size = MIN_FRAGMENT * scale;
     let pad = Vec3::repeat(BOX_PAD * scale);
@@ -841,34 +825,26 @@ fn fragment_leaves(
         });
         boxes.clear();
         fragments([a, b, c], min_size, &mut boxes);
-        if leaves.len() + boxes.len() > max_leaves {
-            return Err(leaves.len() + fragment_count(vertices, &indices[k..]));
-        }
         for (lo, hi) in &boxes {
             leaves.push(Aabb::new(to_parry(&(lo - pad)), to_parry(&(hi + pad))));
             fragment_triangle.push(k as u32);
         }
     }
-    Ok((leaves, fragment_triangle, tris))
+    (leaves, fragment_triangle, tris)
 }
 
 impl ParryMesh {
     /// The fragment BVH of the triangles `indices` of `vertices` (every index below
-    /// `vertices.len()`, as `MeshMirror::new` checks), of at most `max_leaves` leaves.
-    pub(crate) fn new(
-        vertices: &[Vec3],
-        indices: &[[u32; 3]],
-        max_leaves: usize,
-    ) -> Result<Self, BuildError> {
+    /// `vertices.len()`, as `MeshMirror::new` checks).
+    pub(crate) fn new(vertices: &[Vec3], indices: &[[u32; 3]]) -> Result<Self, String> {
         // parry's `TriMesh::new` (without flags) refuses only an empty index buffer.
         if indices.is_empty() {
-            return Err(BuildError::Bvh("no triangles".to_string()));
+            return Err("no triangles".to_string());
         }
-        let (leaves, fragment_triangle, tris) = fragment_leaves(vertices, indices, max_leaves)
-            .map_err(|leaves| BuildError::TooManyLeaves { leaves })?;
+        let (leaves, fragment_triangle, tris) = fragment_leaves(vertices, indices);
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
         drop(leaves);
-        let wide = WideBvh::from_parry(bvh, &fragment_triangle).map_err(BuildError::Bvh)?;
+        let wide = WideBvh::from_parry(bvh, &fragment_triangle)?;
         Ok(Self {
             stock: OnceLock::new(),
             wide,
@@ -1204,18 +1180,10 @@ mod tests {
     fn wide_bvh_finds_what_parrys_traversal_finds() {
         let soup =
             MirrorShape::Cone(Cone::new(106.6_f64.to_radians(), 40.0, 0.0)).tessellate(512, 64);
-        let mesh = ParryMesh::new(&soup.vertices, &soup.indices, usize::MAX).unwrap();
-        let (leaves, frag, tris) =
-            fragment_leaves(&soup.vertices, &soup.indices, usize::MAX).unwrap();
-        // The counting pass counts what is made, and a build allowed one leaf fewer stops
-        // with the count of all of them.
-        let n = leaves.len();
-        assert_eq!(fragment_count(&soup.vertices, &soup.indices), n);
-        assert_eq!(
-            fragment_leaves(&soup.vertices, &soup.indices, n - 1).err(),
-            Some(n)
-        );
-        assert!(fragment_leaves(&soup.vertices, &soup.indices, n).is_ok());
+        let mesh = ParryMesh::new(&soup.vertices, &soup.indices).unwrap();
+        let (leaves, frag, tris) = fragment_leaves(&soup.vertices, &soup.indices);
+        // The counting pass counts what is made.
+        assert_eq!(fragment_count(&soup.vertices, &soup.indices), leaves.len());
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
         let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
         let (mut hits, mut ties, mut aligned) = (0, 0, 0);
@@ -1377,7 +1345,7 @@ mod tests {
         ];
         let mut rng = rand_pcg::Pcg64::seed_from_u64(8);
         for (case, (vertices, indices)) in cases.iter().enumerate() {
-            let mesh = ParryMesh::new(vertices, indices, usize::MAX).unwrap();
+            let mesh = ParryMesh::new(vertices, indices).unwrap();
             let mut hits = 0;
             for i in 0..2_000 {
                 let origin = uniform_in(&mut rng, [-1.0, -1.0, 2.0], [2.0, 2.0, 3.0]);
@@ -1389,7 +1357,7 @@ mod tests {
             assert!(hits > 200, "case {case}: {hits} hits");
         }
         assert_eq!(
-            ParryMesh::new(&square, &[[0, 1, 2]], usize::MAX)
+            ParryMesh::new(&square, &[[0, 1, 2]])
                 .unwrap()
                 .wide
                 .nodes
@@ -1459,7 +1427,7 @@ mod tests {
     fn fragment_bvh_finds_what_parry_finds() {
         let soup =
             MirrorShape::Cone(Cone::new(106.6_f64.to_radians(), 40.0, 0.0)).tessellate(128, 16);
-        let mesh = ParryMesh::new(&soup.vertices, &soup.indices, usize::MAX).unwrap();
+        let mesh = ParryMesh::new(&soup.vertices, &soup.indices).unwrap();
         assert!(mesh.fragment_count() > soup.indices.len());
         let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
         let mut hits = 0;

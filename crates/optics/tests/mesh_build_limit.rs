@@ -2,7 +2,8 @@
 //! use is `MeshError::TooLarge`, found while the leaves are made, before the build's peak.
 //! Checked against a second method, a global allocator that records the heap's peak: the
 //! estimate (`mesh_build_peak_bytes`, 480 bytes a leaf) bounds what an unlimited build
-//! really takes, and a refused build stays far below its limit. Its own test binary and one
+//! really takes, a refused build stays far below its limit, and builds on two threads
+//! that each fit but together would not run one after the other. Its own test binary and one
 //! test function, because the limit is set once for the process and the peak is the
 //! process's.
 // A global allocator is an `unsafe impl`; this one only counts and forwards to `System`.
@@ -14,6 +15,7 @@ use katoptra_optics::mirror::{
     mesh_build_peak_bytes,
 };
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::Barrier;
 use std::sync::atomic::{AtomicI64, Ordering};
 
 struct PeakBytes;
@@ -82,7 +84,7 @@ fn a_mesh_beyond_the_build_limit_is_refused_before_its_peak() {
     let triangles = mirror.triangle_count();
     drop(mirror);
 
-    // Limited to a byte less than the estimate: refused, with the leaves the build made.
+    // Limited to a byte less than the estimate: refused, with the leaves it counted.
     let limit = MeshBuildLimit {
         bytes: estimate as u64 - 1,
         name: "the test's limit".into(),
@@ -116,4 +118,51 @@ fn a_mesh_beyond_the_build_limit_is_refused_before_its_peak() {
     let small = MeshMirror::new(cone.tessellate(64, 8), MeshNormals::Interpolated, false)
         .expect("within the limit");
     assert!(mesh_build_peak_bytes(small.bvh_fragment_count()) <= limit.bytes);
+    drop(small);
+
+    // Two builds at once, each within the limit, together beyond it (each at least 60 % of
+    // it): the second waits for the first, so the heap holds one build's peak at a time.
+    // Without the wait the two peaks overlap, about 2 x 0.93 of the estimate (the builds
+    // peak at 447 of the 480 bytes a leaf above, and start together at the barrier).
+    // (The leaves do not fall with the rings: fewer make larger triangles, cut finer.)
+    let (h, leaves) = (1..32)
+        .rev()
+        .filter_map(|h| {
+            let mirror = MeshMirror::new(cone.tessellate(256, h), MeshNormals::Interpolated, false);
+            Some((h, mirror.ok()?.bvh_fragment_count()))
+        })
+        .find(|&(_, leaves)| 5 * mesh_build_peak_bytes(leaves) <= 4 * limit.bytes)
+        .expect("a smaller tessellation fits");
+    let estimate = mesh_build_peak_bytes(leaves);
+    assert!(
+        5 * estimate >= 3 * limit.bytes,
+        "256 x {h}: {estimate} bytes against the limit's {}",
+        limit.bytes
+    );
+    let barrier = &Barrier::new(2);
+    let soups = [cone.tessellate(256, h), cone.tessellate(256, h)];
+    let (built, peak) = peak_of(|| {
+        std::thread::scope(|scope| {
+            let runs: Vec<_> = soups
+                .map(|s| {
+                    scope.spawn(move || {
+                        barrier.wait();
+                        MeshMirror::new(s, MeshNormals::Interpolated, false)
+                            .map(|m| m.bvh_fragment_count())
+                    })
+                })
+                .into_iter()
+                .collect();
+            runs.into_iter()
+                .map(|r| r.join().expect("no panic"))
+                .collect::<Vec<_>>()
+        })
+    });
+    assert_eq!(built, [Ok(leaves), Ok(leaves)]);
+    assert!(
+        peak <= estimate as i64,
+        "two builds of {leaves} leaves (256 x {h}) at once peaked at {peak} bytes on the heap; \
+         one is estimated at {estimate}, the limit is {}",
+        limit.bytes
+    );
 }

@@ -3,8 +3,8 @@
 
 use super::{MirrorHit, SurfaceSide, T_EPSILON, TriangleSoup};
 use crate::math::{Ray, Vec3};
-use crate::parry_adapter::{BUILD_BYTES_PER_LEAF, BuildError, CastRay, ParryMesh, fragment_count};
-use std::sync::OnceLock;
+use crate::parry_adapter::{BUILD_BYTES_PER_LEAF, CastRay, ParryMesh, fragment_count};
+use std::sync::{Condvar, Mutex, MutexGuard, OnceLock, PoisonError};
 
 /// Offset (mm) at which mesh ray casts start; see `MeshMirror::intersect`.
 const MESH_T_OFFSET: f64 = 1e-7;
@@ -89,8 +89,10 @@ static BUILD_LIMIT: OnceLock<MeshBuildLimit> = OnceLock::new();
 /// Sets, once for the process, the memory any [`MeshMirror::new`] may take to build its
 /// BVH: a mesh whose build would need more (`leaves x BUILD_BYTES_PER_LEAF`, counted before
 /// anything of its size is allocated) is [`MeshError::TooLarge`] instead of an allocation
-/// failure that aborts the process. The command line sets it from the machine's memory; a
-/// library user who does not is unlimited. `false` (and no change) when it was set before.
+/// failure that aborts the process. Builds running at once (on several threads) share it:
+/// each waits until its estimate fits beside those of the builds already running. The
+/// command line sets it from the machine's memory; a library user who does not is
+/// unlimited. `false` (and no change) when it was set before.
 pub fn limit_mesh_builds(limit: MeshBuildLimit) -> bool {
     BUILD_LIMIT.set(limit).is_ok()
 }
@@ -102,14 +104,21 @@ pub fn mesh_build_peak_bytes(leaves: usize) -> u64 {
 
 /// [`MeshError::TooLarge`] when building the BVH of the triangles `indices` of `vertices`
 /// (every index below `vertices.len()`) would take more than the process's
-/// [`limit_mesh_builds`]; its leaves are counted only when a limit is set. For a caller that
-/// wants to know before it builds (`katoptra bench --mesh-segments`; a full counting pass,
-/// a few per cent of the build's time). [`MeshMirror::new`] checks it as it builds, and
-/// has then allocated at most about a quarter of what the build would take (the leaves'
-/// boxes and triangle numbers, 52 bytes a leaf in vectors grown by doubling).
+/// [`limit_mesh_builds`]; its leaves are counted only when a limit is set (a full counting
+/// pass, a few per cent of the build's time). For a caller that wants to know before it
+/// builds (`katoptra bench --mesh-segments`); [`MeshMirror::new`] checks it too.
 pub fn check_mesh_build(vertices: &[Vec3], indices: &[[u32; 3]]) -> Result<(), MeshError> {
+    build_bytes(vertices, indices).map(|_| ())
+}
+
+/// The limit and the build's estimated peak bytes, or `None` when no limit is set; the
+/// error when the build would exceed the limit.
+fn build_bytes(
+    vertices: &[Vec3],
+    indices: &[[u32; 3]],
+) -> Result<Option<(&'static MeshBuildLimit, u64)>, MeshError> {
     let Some(limit) = BUILD_LIMIT.get() else {
-        return Ok(());
+        return Ok(None);
     };
     let leaves = fragment_count(vertices, indices);
     let bytes = mesh_build_peak_bytes(leaves);
@@ -121,7 +130,46 @@ pub fn check_mesh_build(vertices: &[Vec3], indices: &[[u32; 3]]) -> Result<(), M
             limit: limit.name.clone(),
         });
     }
-    Ok(())
+    Ok(Some((limit, bytes)))
+}
+
+/// The estimated peak bytes of the BVH builds running now, each of which fits the limit on
+/// its own: a build waits until its estimate fits beside theirs, so that builds on several
+/// threads (a sweep that varies the mesh) together stay within the limit too.
+static BUILDS_RUNNING: (Mutex<u64>, Condvar) = (Mutex::new(0), Condvar::new());
+
+/// A running build's share of [`BUILDS_RUNNING`], given back when it is dropped.
+struct BuildReservation(u64);
+
+impl BuildReservation {
+    fn running() -> MutexGuard<'static, u64> {
+        // The count is a plain number, consistent whatever panicked while it was held.
+        BUILDS_RUNNING
+            .0
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Waits until `bytes` fit beside the builds running now within `limit` bytes (or none
+    /// is running), then holds them.
+    fn take(bytes: u64, limit: u64) -> Self {
+        let mut running = Self::running();
+        while *running > 0 && running.saturating_add(bytes) > limit {
+            running = BUILDS_RUNNING
+                .1
+                .wait(running)
+                .unwrap_or_else(PoisonError::into_inner);
+        }
+        *running += bytes;
+        Self(bytes)
+    }
+}
+
+impl Drop for BuildReservation {
+    fn drop(&mut self) {
+        *Self::running() -= self.0;
+        BUILDS_RUNNING.1.notify_all();
+    }
 }
 
 /// Buffers [`MeshMirror::intersect_many`] reuses between calls, so that a batch of casts
@@ -245,19 +293,12 @@ impl MeshMirror {
                 };
             }
         }
-        let limit = BUILD_LIMIT.get();
-        let max_leaves = limit.map_or(usize::MAX, |l| {
-            usize::try_from(l.bytes / BUILD_BYTES_PER_LEAF).unwrap_or(usize::MAX)
-        });
-        let parry = ParryMesh::new(&vertices, &indices, max_leaves).map_err(|e| match e {
-            BuildError::Bvh(e) => MeshError::Bvh(e),
-            BuildError::TooManyLeaves { leaves } => MeshError::TooLarge {
-                triangles: indices.len(),
-                leaves,
-                bytes: mesh_build_peak_bytes(leaves),
-                limit: limit.map_or_else(String::new, |l| l.name.clone()),
-            },
-        })?;
+        // Refused before anything of the build's size is allocated, or held within the
+        // limit with the builds running beside it until this one is done.
+        let reservation = build_bytes(&vertices, &indices)?
+            .map(|(limit, bytes)| BuildReservation::take(bytes, limit.bytes));
+        let parry = ParryMesh::new(&vertices, &indices).map_err(MeshError::Bvh)?;
+        drop(reservation);
         Ok(Self {
             parry,
             bounding_radius: scale,
