@@ -1190,10 +1190,14 @@ pub fn render_view(world: &World, view: &View, origin: &Vec3, spp: u32, seed: u6
     let (w, h) = (view.width(), view.height());
     let spp = spp.max(1);
     let cmj = Cmj::new(spp);
-    let pixels: Vec<[f32; 3]> = (0..h)
-        .into_par_iter()
-        .flat_map_iter(|y| {
-            (0..w).map(move |x| {
+    // Written in place, a row a task: collecting an unindexed parallel iterator would hold
+    // its pieces and the joined image at once.
+    let mut pixels = vec![[0.0f32; 3]; w as usize * h as usize];
+    pixels
+        .par_chunks_mut((w as usize).max(1))
+        .enumerate()
+        .for_each(|(y, row)| {
+            for (x, pixel) in row.iter_mut().enumerate() {
                 let index = y as u64 * w as u64 + x as u64;
                 let pattern = splitmix64(seed ^ splitmix64(index)) as u32;
                 let mut sum = [0.0f64; 3];
@@ -1205,10 +1209,9 @@ pub fn render_view(world: &World, view: &View, origin: &Vec3, spp: u32, seed: u6
                         sum[k] += c[k];
                     }
                 }
-                sum.map(|v| (v / spp as f64) as f32)
-            })
-        })
-        .collect();
+                *pixel = sum.map(|v| (v / spp as f64) as f32);
+            }
+        });
     RgbImage {
         width: w,
         height: h,
