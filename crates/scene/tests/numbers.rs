@@ -23,45 +23,52 @@ fn nearest(text: &str) -> u64 {
     text.parse::<f64>().unwrap().to_bits()
 }
 
-#[test]
-fn a_decimal_in_the_file_is_the_nearest_double() {
-    for text in DECIMALS {
-        let json = BASE.replace(
-            "\"lens_center_from_viewpoint_mm\": 6.0",
-            &format!("\"lens_center_from_viewpoint_mm\": {text}"),
-        );
-        assert_ne!(json, BASE);
-        let scene = katoptra_scene::load_scene_str(&json, &fixtures(), &[])
-            .unwrap_or_else(|e| panic!("{text}: {e}"));
-        let got = scene.spec.camera.lens_center_from_viewpoint_mm;
-        assert_eq!(got.to_bits(), nearest(text), "{text} read as {got:?}");
-    }
+/// The Figure 3 base scene with its lens centre at `text`, written in the file and given
+/// by `--set`.
+fn loaded_with_lens_center(text: &str) -> [(&'static str, katoptra_scene::LoadedScene); 2] {
+    let json = BASE.replace(
+        "\"lens_center_from_viewpoint_mm\": 6.0",
+        &format!("\"lens_center_from_viewpoint_mm\": {text}"),
+    );
+    assert_ne!(json, BASE);
+    let set = format!("camera.lens_center_from_viewpoint_mm={text}");
+    [
+        (
+            "the file",
+            katoptra_scene::load_scene_str(&json, &fixtures(), &[]),
+        ),
+        ("--set", load_value(&base(), &[&set])),
+    ]
+    .map(|(how, loaded)| {
+        (
+            how,
+            loaded.unwrap_or_else(|e| panic!("{text} in {how}: {e}")),
+        )
+    })
 }
 
 #[test]
-fn a_decimal_in_an_override_is_the_nearest_double() {
+fn a_decimal_in_the_file_or_an_override_is_the_nearest_double() {
     for text in DECIMALS {
-        let scene = load_value(
-            &base(),
-            &[&format!("camera.lens_center_from_viewpoint_mm={text}")],
-        )
-        .unwrap_or_else(|e| panic!("{text}: {e}"));
-        let got = scene.spec.camera.lens_center_from_viewpoint_mm;
-        assert_eq!(got.to_bits(), nearest(text), "{text} read as {got:?}");
+        for (how, scene) in loaded_with_lens_center(text) {
+            let got = scene.spec.camera.lens_center_from_viewpoint_mm;
+            assert_eq!(
+                got.to_bits(),
+                nearest(text),
+                "{text} in {how} read as {got:?}"
+            );
+        }
     }
 }
 
 #[test]
 fn a_resolved_scene_reads_back_bit_for_bit() {
     for text in DECIMALS {
-        let scene = load_value(
-            &base(),
-            &[&format!("camera.lens_center_from_viewpoint_mm={text}")],
-        )
-        .unwrap();
-        let written = scene.spec_json().to_string();
-        let again = katoptra_scene::load_scene_str(&written, &fixtures(), &[])
-            .unwrap_or_else(|e| panic!("{text}: {e}"));
-        assert_eq!(again.spec, scene.spec, "{written}");
+        for (how, scene) in loaded_with_lens_center(text) {
+            let written = scene.spec_json().to_string();
+            let again = katoptra_scene::load_scene_str(&written, &fixtures(), &[])
+                .unwrap_or_else(|e| panic!("{text} in {how}: {e}"));
+            assert_eq!(again.spec, scene.spec, "{written}");
+        }
     }
 }
