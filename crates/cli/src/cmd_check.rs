@@ -88,8 +88,9 @@ pub fn run(args: CheckArgs) -> Result<(), Failure> {
         );
     }
     println!(
-        "f-number         f/{:.3}; working f/{:.3}",
-        r.f_number, r.working_f_number
+        "f-number         f/{}; working f/{}",
+        f_number(r.f_number),
+        f_number(r.working_f_number)
     );
     println!(
         "mirror           {} ({}), reflectance {}",
@@ -133,4 +134,15 @@ pub fn run(args: CheckArgs) -> Result<(), Failure> {
         println!("occluders        {}", r.occluders.join(", "));
     }
     Ok(())
+}
+
+/// An f-number as it is read: three decimals (f/11.000), in exponent form from f/100000 on
+/// (a scene may stop down to f/3e9, `camera.stop.f_number`), where the decimals name
+/// nothing.
+fn f_number(n: f64) -> String {
+    if n.abs() < 1e5 {
+        format!("{n:.3}")
+    } else {
+        format!("{n:.4e}")
+    }
 }

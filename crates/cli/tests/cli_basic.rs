@@ -420,6 +420,28 @@ fn check_and_schema_print_json() {
     assert!(schema["properties"]["camera"].is_object());
 }
 
+/// `check` prints an f-number with three decimals, and in exponent form where the scene
+/// stops down to the limit (f/3e9 at f = 6 mm), which printed `f/2000000000.000`.
+#[test]
+fn check_prints_f_numbers_as_they_are_read() {
+    let line = |args: &[&str]| {
+        let out = katoptra(args);
+        ok(&out);
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        text.lines()
+            .find(|l| l.starts_with("f-number"))
+            .map(str::to_string)
+            .unwrap_or_else(|| panic!("no f-number line in {text}"))
+    };
+    let nominal = line(&["check", FIG3]);
+    assert!(nominal.contains("f/11.000; working f/"), "{nominal}");
+    let stopped_down = line(&["check", FIG3, "--set", "camera.stop.f_number=2e9"]);
+    assert!(
+        stopped_down.contains("f/2.0000e9; working f/") && stopped_down.ends_with("e9"),
+        "{stopped_down}"
+    );
+}
+
 /// `bench --json` (issue #7 item 1): one object per case and thread count, each with its
 /// rate, thread count, seconds and work, all finite and positive. Small workloads; no
 /// timing is checked (timings live in benchmarks, docs/performance.md).
