@@ -174,34 +174,47 @@ fn exr_header(path: &Path, shown: &str) -> Result<ImageHeader, String> {
     })
 }
 
+/// An image's linear pixels as read, with what a message needs to name one of its samples:
+/// the row length, the data window's offset in the file's pixel coordinates, and the names
+/// of its three channels.
+struct Samples<'a> {
+    pixels: &'a [[f32; 3]],
+    width: u32,
+    offset: [u32; 2],
+    names: [&'a str; 3],
+}
+
+impl Samples<'_> {
+    /// Channel `k` of pixel `i` as a message names it: "pixel (10, 20) (R = NaN)".
+    fn named(&self, i: usize, k: usize) -> String {
+        let w = self.width.max(1) as usize;
+        format!(
+            "pixel ({}, {}) ({} = {})",
+            (i % w) as u64 + u64::from(self.offset[0]),
+            (i / w) as u64 + u64::from(self.offset[1]),
+            self.names[k],
+            self.pixels[i][k]
+        )
+    }
+}
+
 /// The number of pixels with a non-finite channel, and the first (its index, channel name and
 /// value), as a problem naming the file: an omni image's values are radiances or display
 /// levels, and a NaN or infinity in one is a damaged file (`render` writes none), not a
 /// colour. Before, an EXR's NaN became black (`max(0.0)`) and an infinity white, each counted
 /// as sampled from the image.
-fn non_finite_problem(
-    shown: &str,
-    pixels: &[[f32; 3]],
-    width: u32,
-    offset: [u32; 2],
-    names: [&str; 3],
-) -> Option<String> {
+fn non_finite_problem(shown: &str, image: &Samples) -> Option<String> {
     let bad = |p: &[f32; 3]| p.iter().any(|c| !c.is_finite());
-    let first = pixels.iter().position(bad)?;
-    let count = pixels.iter().filter(|p| bad(p)).count();
-    let w = width.max(1) as usize;
-    let (x, y) = (first % w, first / w);
-    let (k, v) = pixels[first]
+    let first = image.pixels.iter().position(bad)?;
+    let count = image.pixels.iter().filter(|p| bad(p)).count();
+    let k = image.pixels[first]
         .iter()
-        .enumerate()
-        .find(|(_, c)| !c.is_finite())
-        .map_or((0, f32::NAN), |(k, c)| (k, *c));
+        .position(|c| !c.is_finite())
+        .unwrap_or(0);
     Some(format!(
-        "{shown}: {count} of {} pixels are not finite (NaN or infinite), the first at pixel ({}, {}) ({} = {v}); an omni image must hold finite values",
-        pixels.len(),
-        x as u64 + u64::from(offset[0]),
-        y as u64 + u64::from(offset[1]),
-        names[k]
+        "{shown}: {count} of {} pixels are not finite (NaN or infinite), the first at {}; an omni image must hold finite values",
+        image.pixels.len(),
+        image.named(first, k)
     ))
 }
 
@@ -211,27 +224,19 @@ fn non_finite_problem(
 /// part of their neighbours' light); the PNG the view is written to then clips what is below
 /// 0 to black, as it clips what is above 1 to white (`image_out::srgb_oetf`). Before, every
 /// negative value was raised to 0 before resampling, adding light, without a word.
-fn negative_note(
-    shown: &str,
-    pixels: &[[f32; 3]],
-    width: u32,
-    offset: [u32; 2],
-    names: [&str; 3],
-) -> Option<String> {
+fn negative_note(shown: &str, image: &Samples) -> Option<String> {
+    let pixels = image.pixels;
     let count = pixels.iter().filter(|p| p.iter().any(|&c| c < 0.0)).count();
-    let (i, k, v) = pixels
+    let (i, k, _) = pixels
         .iter()
         .enumerate()
         .flat_map(|(i, p)| p.iter().enumerate().map(move |(k, &c)| (i, k, c)))
         .filter(|&(_, _, c)| c < 0.0)
         .min_by(|a, b| a.2.total_cmp(&b.2))?;
-    let w = width.max(1) as usize;
     Some(format!(
-        "note: {shown}: {count} of {} pixels have a negative value, the most negative at pixel ({}, {}) ({} = {v}); they are resampled as they are, and the PNG clips the view's values below 0 to black",
+        "note: {shown}: {count} of {} pixels have a negative value, the most negative at {}; they are resampled as they are, and the PNG clips the view's values below 0 to black",
         pixels.len(),
-        (i % w) as u64 + u64::from(offset[0]),
-        (i / w) as u64 + u64::from(offset[1]),
-        names[k]
+        image.named(i, k)
     ))
 }
 
@@ -285,10 +290,16 @@ fn read_exr(path: &Path, shown: &str) -> Result<InputImage, String> {
         ));
     }
     let offset = [dx as u32, dy as u32];
-    if let Some(problem) = non_finite_problem(shown, &pixels, w as u32, offset, names) {
+    let samples = Samples {
+        pixels: &pixels,
+        width: w as u32,
+        offset,
+        names,
+    };
+    if let Some(problem) = non_finite_problem(shown, &samples) {
         return Err(problem);
     }
-    if let Some(note) = negative_note(shown, &pixels, w as u32, offset, names) {
+    if let Some(note) = negative_note(shown, &samples) {
         eprintln!("{note}");
     }
     let image = RgbImage::from_pixels(w as u32, h as u32, pixels)
@@ -348,7 +359,13 @@ fn read_other(path: &Path, shown: &str) -> Result<InputImage, String> {
         .map(|p| if linear { p.0 } else { p.0.map(srgb_to_linear) })
         .collect();
     drop(rgb);
-    if let Some(problem) = non_finite_problem(shown, &pixels, w, [0, 0], ["R", "G", "B"]) {
+    let samples = Samples {
+        pixels: &pixels,
+        width: w,
+        offset: [0, 0],
+        names: ["R", "G", "B"],
+    };
+    if let Some(problem) = non_finite_problem(shown, &samples) {
         return Err(problem);
     }
     let image = RgbImage::from_pixels(w, h, pixels)

@@ -756,15 +756,7 @@ fn runs_beyond_the_address_space_limit_are_input_errors() {
         );
         return;
     }
-    let limited = |args: &str| {
-        Command::new("sh")
-            .arg("-c")
-            .arg(format!("ulimit -v 4000000 && exec \"$0\" {args}"))
-            .arg(env!("CARGO_BIN_EXE_katoptra"))
-            .current_dir(root())
-            .output()
-            .expect("run katoptra under sh")
-    };
+    let limited = |args: &str| katoptra_under_ulimit(4_000_000, args);
     let limit = "more than the 4.1 GB address-space limit (ulimit -v)";
     for (args, needle) in [
         (
@@ -814,15 +806,7 @@ fn meshes_beyond_the_address_space_limit_are_input_errors() {
         );
         return;
     }
-    let limited = |args: &str| {
-        Command::new("sh")
-            .arg("-c")
-            .arg(format!("ulimit -v 2000000 && exec \"$0\" {args}"))
-            .arg(env!("CARGO_BIN_EXE_katoptra"))
-            .current_dir(root())
-            .output()
-            .expect("run katoptra under sh")
-    };
+    let limited = |args: &str| katoptra_under_ulimit(2_000_000, args);
     let mesh = |az: u32, h: u32| {
         format!(
             "--set mirror.representation=mesh --set mirror.mesh.azimuth_segments={az} --set mirror.mesh.meridional_segments={h}"

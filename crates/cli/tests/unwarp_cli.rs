@@ -522,6 +522,21 @@ fn a_principal_point_far_off_the_sensor_is_refused() {
     assert!(out_png.exists());
 }
 
+/// `katoptra unwarp IMAGE --scene FIG3 --panorama --width 360 -o PNG`.
+fn unwarp_panorama(image: &Path, png: &Path) -> std::process::Output {
+    katoptra(&[
+        "unwarp",
+        image.to_str().unwrap(),
+        "--scene",
+        FIG3,
+        "--panorama",
+        "--width",
+        "360",
+        "-o",
+        png.to_str().unwrap(),
+    ])
+}
+
 /// An image with NaN or infinite pixels is an input error naming the file, the count and the
 /// first pixel, exit code 2, nothing written: before, an EXR's NaN was read as black and an
 /// infinity as white, and the view reported "100.0 %" of its pixels from the omni image.
@@ -535,19 +550,7 @@ fn an_image_with_non_finite_pixels_is_refused() {
     img.put_pixel(5, 40, image::Rgb([0.5, 0.5, f32::INFINITY]));
     img.save(&exr).unwrap();
     let out_png = dir.path().join("pano.png");
-    let unwarp = || {
-        katoptra(&[
-            "unwarp",
-            exr.to_str().unwrap(),
-            "--scene",
-            FIG3,
-            "--panorama",
-            "--width",
-            "360",
-            "-o",
-            out_png.to_str().unwrap(),
-        ])
-    };
+    let unwarp = || unwarp_panorama(&exr, &out_png);
     let out = unwarp();
     refused(
         &out,
@@ -579,17 +582,7 @@ fn an_exrs_negative_values_are_resampled_as_they_are() {
         });
         img.save(&exr).unwrap();
         let png = dir.path().join(format!("{name}.png"));
-        let out = katoptra(&[
-            "unwarp",
-            exr.to_str().unwrap(),
-            "--scene",
-            FIG3,
-            "--panorama",
-            "--width",
-            "360",
-            "-o",
-            png.to_str().unwrap(),
-        ]);
+        let out = unwarp_panorama(&exr, &png);
         ok(&out);
         let sum: u64 = image::open(&png)
             .unwrap()
@@ -646,17 +639,14 @@ fn images_and_views_beyond_the_address_space_limit_are_input_errors() {
     image::RgbImage::new(96, 62).save(&small).unwrap();
     let out_png = dir.path().join("view.png");
     let limited = |image: &Path, view: &str| {
-        std::process::Command::new("sh")
-            .arg("-c")
-            .arg(format!(
-                "ulimit -v 4000000 && exec \"$0\" unwarp {} --scene {FIG3} {view} -o {}",
+        katoptra_under_ulimit(
+            4_000_000,
+            &format!(
+                "unwarp {} --scene {FIG3} {view} -o {}",
                 image.display(),
                 out_png.display()
-            ))
-            .arg(env!("CARGO_BIN_EXE_katoptra"))
-            .current_dir(root())
-            .output()
-            .expect("run katoptra under sh")
+            ),
+        )
     };
     let limit = "more than the 4.1 GB address-space limit (ulimit -v)";
     for (image, view, needle) in [

@@ -119,3 +119,16 @@ pub fn mem_total_kb() -> u64 {
         .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
         .unwrap()
 }
+
+/// Runs katoptra with `args` (words split by the shell) under an address-space limit of
+/// `limit_kb` kB (`ulimit -v`), from the repository root.
+#[cfg(target_os = "linux")]
+pub fn katoptra_under_ulimit(limit_kb: u64, args: &str) -> Output {
+    Command::new("sh")
+        .arg("-c")
+        .arg(format!("ulimit -v {limit_kb} && exec \"$0\" {args}"))
+        .arg(env!("CARGO_BIN_EXE_katoptra"))
+        .current_dir(root())
+        .output()
+        .expect("run katoptra under sh")
+}
