@@ -6,6 +6,7 @@ use crate::Failure;
 use crate::args::{Problems, memory_check};
 use katoptra_optics::Vec2;
 use katoptra_optics::math::direction_from_az_el;
+use katoptra_optics::packet::KernelIsa;
 use katoptra_scene::LoadedScene;
 use katoptra_trace::bench::{self as wl, ChainSummary};
 use katoptra_trace::render::{PixelWindow, RenderSettings, resampled_sensor};
@@ -76,6 +77,11 @@ pub struct BenchArgs {
     /// `render` with N samples per pixel instead of 64, for scaling studies.
     #[arg(long = "render-spp", value_name = "N", allow_hyphen_values = true)]
     pub render_spp: Option<String>,
+    /// The most demanding copy of the packet kernels to run: portable, avx2 or avx512
+    /// (default: the best this CPU has), to compare the copies' speed. The results are the
+    /// same bits.
+    #[arg(long, value_name = "ISA", allow_hyphen_values = true)]
+    pub isa: Option<String>,
 }
 
 /// Timings of repeated runs: wall-clock seconds, and CPU seconds of all of the process's
@@ -308,6 +314,8 @@ const MAX_MESH_QUADS: u64 = 1 << 20;
 
 /// The flags' values, every one checked before any case runs.
 struct Settings {
+    /// The packet kernels' copy (`--isa`).
+    isa: KernelIsa,
     reps: u32,
     mesh_segments: (u32, u32),
     bundle_rays: usize,
@@ -404,12 +412,43 @@ fn settings(args: &BenchArgs) -> Result<Settings, Failure> {
             );
         }
     }
-    match (reps, mesh_segments, bundle_rays, render_px, render_spp) {
-        (Some(reps), Some(mesh_segments), Some(bundle_rays), Some(render_px), Some(render_spp))
-            if p.0.is_empty() =>
-        {
+    let isa = match &args.isa {
+        None => Some(KernelIsa::best()),
+        Some(name) => match KernelIsa::ALL.into_iter().find(|k| k.name() == name) {
+            Some(k) if k.available() => Some(k),
+            Some(k) => {
+                p.push(
+                    "--isa",
+                    format!(
+                        "this CPU cannot run the {} copy (the best it runs is {})",
+                        k.name(),
+                        KernelIsa::best().name()
+                    ),
+                );
+                None
+            }
+            None => {
+                let names: Vec<&str> = KernelIsa::ALL.iter().map(|k| k.name()).collect();
+                p.push(
+                    "--isa",
+                    format!("unknown {name:?} (one of: {})", names.join(", ")),
+                );
+                None
+            }
+        },
+    };
+    match (reps, mesh_segments, bundle_rays, render_px, render_spp, isa) {
+        (
+            Some(reps),
+            Some(mesh_segments),
+            Some(bundle_rays),
+            Some(render_px),
+            Some(render_spp),
+            Some(isa),
+        ) if p.0.is_empty() => {
             // Each is at most its limit above, which fits the narrower type.
             Ok(Settings {
+                isa,
                 reps: u32::try_from(reps).unwrap_or(u32::MAX),
                 mesh_segments,
                 bundle_rays: usize::try_from(bundle_rays).unwrap_or(usize::MAX),
@@ -423,6 +462,7 @@ fn settings(args: &BenchArgs) -> Result<Settings, Failure> {
 
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
     let flags = settings(&args)?;
+    katoptra_optics::packet::limit_kernel_isa(flags.isa);
     let wanted = |c: &str| args.cases.is_empty() || args.cases.iter().any(|x| x == c);
     let all = rayon::current_num_threads();
     let mut thread_counts = vec![1];

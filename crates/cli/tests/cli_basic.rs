@@ -532,6 +532,73 @@ fn bench_json_has_one_object_per_case_and_thread_count() {
     }
 }
 
+/// `bench --isa` runs the packet kernels' copy it names, and every copy gives the same
+/// results: `trace_analytic`'s summary (ray counts, landings, direct and ghost counts, mean
+/// pixel) is equal to the last digit for every copy this CPU runs (the backward kernel of
+/// `render` is compared copy by copy in katoptra-trace's `batch_equivalence`). A copy the
+/// CPU lacks, and an unknown name, are input errors.
+#[test]
+fn bench_isa_copies_give_the_same_summaries() {
+    let run = |isa: &str| {
+        json(&katoptra(&[
+            "bench",
+            "--json",
+            "--threads",
+            "1",
+            "--reps",
+            "1",
+            "--case",
+            "trace_analytic",
+            "--bundle-rays",
+            "20000",
+            "--isa",
+            isa,
+        ]))
+    };
+    let summaries = |v: &serde_json::Value| -> Vec<String> {
+        let cases = v["cases"].as_array().unwrap();
+        assert_eq!(cases.len(), 1, "{v}");
+        cases.iter().map(|c| c["summary"].to_string()).collect()
+    };
+    let portable = run("portable");
+    assert!(
+        portable["cases"][0]["kernel"]
+            .as_str()
+            .is_some_and(|k| k.starts_with("packet: portable")),
+        "{portable}"
+    );
+    let mut ran = 1;
+    for isa in ["avx2", "avx512"] {
+        let out = katoptra(&["bench", "--isa", isa, "--reps", "1", "--case", "spot"]);
+        if out.status.code() == Some(2) {
+            assert!(
+                stderr(&out).contains(&format!("--isa: this CPU cannot run the {isa} copy")),
+                "{}",
+                stderr(&out)
+            );
+            continue;
+        }
+        let v = run(isa);
+        assert!(
+            v["machine"]["simd"]
+                .as_str()
+                .is_some_and(|k| k.starts_with(isa)),
+            "{v}"
+        );
+        assert_eq!(
+            summaries(&v),
+            summaries(&portable),
+            "{isa} against portable"
+        );
+        ran += 1;
+    }
+    eprintln!("{ran} copies compared");
+    refused(
+        &katoptra(&["bench", "--isa", "sse9"]),
+        "--isa: unknown \"sse9\" (one of: portable, avx2, avx512)",
+    );
+}
+
 /// `bench --case trace_mesh` reports the mesh's size and what it holds on the heap
 /// (`mesh_heap_bytes`): the parts add up to the total, the records are 72 bytes a triangle
 /// and the nodes 128 bytes each, for a small mesh.

@@ -16,7 +16,7 @@
 
 use crate::camera::{Camera, StopPlacement};
 #[cfg(target_arch = "x86_64")]
-use crate::lanes::Avx2;
+use crate::lanes::{Avx2, Avx512};
 use crate::lanes::{Isa, Pair, Portable};
 use crate::mirror::{Cone, MirrorGeometry, MirrorShape, T_EPSILON};
 use crate::rig::Rig;
@@ -296,20 +296,92 @@ fn maybe_within_tip<I: Isa>(m2: V<I>, scale_hi: V<I>) -> V<I> {
     m2.simd_le(m2.splat_like(1.01) * lim * lim)
 }
 
-/// The lanes of one step of the kernel, for [`kernel_isa`].
-macro_rules! packet_shape {
-    () => {
-        "8 f64 lanes as two interleaved 4-lane halves"
-    };
+/// The copies of the packet kernels ([`ConeChain::forward`], [`ConeChain::backward`]), by
+/// the instruction set each is compiled for. Every copy gives the same bits; they differ in
+/// speed only. Ordered from the least to the most demanding.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum KernelIsa {
+    /// The target the crate is compiled for (baseline x86-64: SSE2), any CPU.
+    Portable,
+    /// AVX2 and FMA, 8 lanes as two interleaved 256-bit halves (`lanes::Pair`).
+    Avx2,
+    /// AVX-512 F and DQ, 8 lanes as one 512-bit vector.
+    Avx512,
 }
 
-/// Which copy of the kernel [`ConeChain::forward`] runs on this CPU.
-pub fn kernel_isa() -> &'static str {
-    #[cfg(target_arch = "x86_64")]
-    if Avx2::detect().is_some() {
-        return concat!("avx2+fma (detected at run time), ", packet_shape!());
+/// `KernelIsa as u8 + 1` of [`limit_kernel_isa`]'s ceiling; 0 is none.
+static KERNEL_ISA_CEILING: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+impl KernelIsa {
+    pub const ALL: [KernelIsa; 3] = [KernelIsa::Portable, KernelIsa::Avx2, KernelIsa::Avx512];
+
+    /// Its name on the command line (`katoptra bench --isa`).
+    pub fn name(self) -> &'static str {
+        match self {
+            KernelIsa::Portable => "portable",
+            KernelIsa::Avx2 => "avx2",
+            KernelIsa::Avx512 => "avx512",
+        }
     }
-    concat!("portable (the build's target features), ", packet_shape!())
+
+    /// Whether this CPU runs the copy.
+    pub fn available(self) -> bool {
+        match self {
+            KernelIsa::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            KernelIsa::Avx2 => Avx2::detect().is_some(),
+            #[cfg(target_arch = "x86_64")]
+            KernelIsa::Avx512 => Avx512::detect().is_some(),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// The most demanding copy this CPU runs.
+    pub fn best() -> Self {
+        Self::ALL
+            .into_iter()
+            .rev()
+            .find(|k| k.available())
+            .unwrap_or(KernelIsa::Portable)
+    }
+
+    /// The copy [`ConeChain::forward`] and [`ConeChain::backward`] run: [`Self::best`], or
+    /// the ceiling of [`limit_kernel_isa`] if that is lower.
+    pub fn current() -> Self {
+        let best = Self::best();
+        match KERNEL_ISA_CEILING.load(std::sync::atomic::Ordering::Relaxed) {
+            0 => best,
+            c => best.min(Self::ALL[usize::from(c - 1)]),
+        }
+    }
+
+    /// What the copy computes with, for reports.
+    pub fn describe(self) -> &'static str {
+        match self {
+            KernelIsa::Portable => {
+                "portable (the build's target features), 8 f64 lanes as two interleaved 4-lane halves"
+            }
+            KernelIsa::Avx2 => {
+                "avx2+fma (detected at run time), 8 f64 lanes as two interleaved 4-lane halves"
+            }
+            KernelIsa::Avx512 => {
+                "avx512f+dq (detected at run time), 8 f64 lanes as one 512-bit vector"
+            }
+        }
+    }
+}
+
+/// Makes the packet kernels run no copy above `ceiling` in this process (for comparing the
+/// copies' speed: `katoptra bench --isa`). The results do not change: every copy gives the
+/// same bits.
+pub fn limit_kernel_isa(ceiling: KernelIsa) {
+    KERNEL_ISA_CEILING.store(ceiling as u8 + 1, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Which copy of the kernel [`ConeChain::forward`] runs ([`KernelIsa::current`]).
+pub fn kernel_isa() -> &'static str {
+    KernelIsa::current().describe()
 }
 
 impl ConeChain {
@@ -607,6 +679,12 @@ impl ConeChain {
         self.forward_with(Portable, rays, out);
     }
 
+    /// [`Self::forward`] with the copy `isa`, or `false` (and nothing written) if this CPU
+    /// lacks its instructions (public so that tests can compare the copies).
+    pub fn forward_in(&self, isa: KernelIsa, rays: RaySlices<'_>, out: &mut ChainOutput) -> bool {
+        self.run_in(isa, Job::Forward(rays, out))
+    }
+
     /// The backward chain of `Camera::pupil_ray` and `katoptra_trace::path::backward_path`
     /// for up to [`BACKWARD_BATCH`] samples (`count`; the other lanes are computed and left
     /// unread): the sensor point, the stop point, the lens crossing and its object-space
@@ -623,25 +701,56 @@ impl ConeChain {
         self.backward_with(Portable, samples, out);
     }
 
-    /// Runs `job` with the kernel copy for this CPU.
+    /// [`Self::backward`] with the copy `isa`, or `false` (and nothing written) if this CPU
+    /// lacks its instructions (for tests).
+    pub fn backward_in(&self, isa: KernelIsa, samples: &PupilSamples, out: &mut WorldRays) -> bool {
+        self.run_in(isa, Job::Backward(samples, out))
+    }
+
+    /// Runs `job` with the copy [`KernelIsa::current`] names.
     fn run(&self, job: Job<'_, '_>) {
-        #[cfg(target_arch = "x86_64")]
-        if let Some(avx2) = Avx2::detect() {
-            // One of the workspace's four `unsafe`s (the others: the `avx` module of
-            // `lanes.rs`, `ParryMesh::cast_on` and `cast_many`, and `Cmj::sample_lanes` in
-            // katoptra-trace): calling a function compiled for CPU features the baseline
-            // target lacks.
-            #[allow(unsafe_code)]
-            // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.
-            unsafe {
-                self.run_avx2(avx2, job);
+        let ran = self.run_in(KernelIsa::current(), job);
+        debug_assert!(ran, "the current copy is one this CPU runs");
+    }
+
+    /// Runs `job` with the copy `isa`; `false` if this CPU lacks its instructions.
+    fn run_in(&self, isa: KernelIsa, job: Job<'_, '_>) -> bool {
+        match isa {
+            KernelIsa::Portable => match job {
+                Job::Forward(rays, out) => self.forward_with(Portable, rays, out),
+                Job::Backward(samples, out) => self.backward_with(Portable, samples, out),
+            },
+            #[cfg(target_arch = "x86_64")]
+            KernelIsa::Avx2 => {
+                let Some(avx2) = Avx2::detect() else {
+                    return false;
+                };
+                // One of the workspace's four `unsafe`s (the others: the `avx` module of
+                // `lanes.rs`, `ParryMesh::cast_on` and `cast_many`, and `Cmj::sample_lanes`
+                // in katoptra-trace), here and for AVX-512 below: calling a function
+                // compiled for CPU features the baseline target lacks.
+                #[allow(unsafe_code)]
+                // SAFETY: the CPU has AVX2 and FMA: `Avx2::detect` found them just above.
+                unsafe {
+                    self.run_avx2(avx2, job)
+                }
             }
-            return;
+            #[cfg(target_arch = "x86_64")]
+            KernelIsa::Avx512 => {
+                let Some(avx512) = Avx512::detect() else {
+                    return false;
+                };
+                #[allow(unsafe_code)]
+                // SAFETY: the CPU has AVX-512 F and DQ, AVX2 and FMA: `Avx512::detect` found
+                // them just above.
+                unsafe {
+                    self.run_avx512(avx512, job)
+                }
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => return false,
         }
-        match job {
-            Job::Forward(rays, out) => self.forward_with(Portable, rays, out),
-            Job::Backward(samples, out) => self.backward_with(Portable, samples, out),
-        }
+        true
     }
 
     /// [`Self::run`] for CPUs with AVX2 and FMA.
@@ -651,6 +760,16 @@ impl ConeChain {
         match job {
             Job::Forward(rays, out) => self.forward_with(avx2, rays, out),
             Job::Backward(samples, out) => self.backward_with(avx2, samples, out),
+        }
+    }
+
+    /// [`Self::run`] for CPUs with AVX-512 F and DQ.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+    fn run_avx512(&self, avx512: Avx512, job: Job<'_, '_>) {
+        match job {
+            Job::Forward(rays, out) => self.forward_with(avx512, rays, out),
+            Job::Backward(samples, out) => self.backward_with(avx512, samples, out),
         }
     }
 

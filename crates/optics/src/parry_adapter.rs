@@ -901,7 +901,7 @@ impl ParryMesh {
         }
         #[cfg(target_arch = "x86_64")]
         if avx2 && let Some(token) = crate::lanes::Avx2::detect() {
-            // The workspace's fourth place with `unsafe` (after `ConeChain::run`, the `avx`
+            // The workspace's fourth place with `unsafe` (after `ConeChain::run_in`, the `avx`
             // module of `lanes.rs` and `Cmj::sample_lanes`; `Self::cast_many` is its
             // other call): calling a function compiled for CPU features the baseline
             // target lacks.

@@ -619,7 +619,7 @@ impl Cmj {
         let draw = Draw { s, patterns, x, y };
         #[cfg(target_arch = "x86_64")]
         if katoptra_optics::lanes::Avx2::detect().is_some() {
-            // The workspace's third of four `unsafe`s (the others: `ConeChain::run`, the
+            // The workspace's third of four `unsafe`s (the others: `ConeChain::run_in`, the
             // `avx` module of katoptra-optics' `lanes.rs`, `ParryMesh::cast_on` and
             // `cast_many`): calling a function compiled for a CPU feature the baseline
             // target lacks.

@@ -4,7 +4,7 @@
 mod common;
 
 use katoptra_optics::math::direction_from_az_el;
-use katoptra_optics::packet::{ChainStatus, ConeChain};
+use katoptra_optics::packet::{ChainStatus, ConeChain, KernelIsa};
 use katoptra_optics::{Ray, Rig, Vec3};
 use katoptra_trace::Fate;
 use katoptra_trace::batch::{ForwardBatch, RayBuffer};
@@ -37,30 +37,35 @@ fn check(rig: &Rig, buf: &RayBuffer) -> ([usize; 9], [usize; 2]) {
     let mut batch = ForwardBatch::new(rig);
     assert!(batch.is_vectorised());
     let direct_ghost = same_as_one_ray_path(&mut batch, rig, buf);
-    // The kernel `forward` dispatched to (AVX2 and FMA where the CPU has them) and the
-    // portable one give the same bits.
+    // The kernel `forward` dispatched to (the most demanding copy the CPU runs) and every
+    // copy this CPU runs give the same bits.
     let chain = ConeChain::new(rig).expect("a chain rig");
-    let mut portable = katoptra_optics::packet::ChainOutput::default();
-    chain.forward_portable(buf.slices(), &mut portable);
-    let (a, b) = (batch.output(), &portable);
     let n = buf.len();
-    assert_eq!(a.status[..n], b.status[..n]);
-    assert_eq!(a.reflected[..n], b.reflected[..n]);
-    assert_eq!(a.ghost[..n], b.ghost[..n]);
-    for (x, y) in [
-        (&a.pixel_x, &b.pixel_x),
-        (&a.pixel_y, &b.pixel_y),
-        (&a.sensor_x, &b.sensor_x),
-        (&a.sensor_y, &b.sensor_y),
-        (&a.lens_x, &b.lens_x),
-        (&a.lens_y, &b.lens_y),
-    ] {
-        for i in 0..n {
-            assert_eq!(
-                x[i].to_bits(),
-                y[i].to_bits(),
-                "ray {i}: dispatched vs portable"
-            );
+    for isa in KernelIsa::ALL {
+        let mut other = katoptra_optics::packet::ChainOutput::default();
+        if !chain.forward_in(isa, buf.slices(), &mut other) {
+            assert!(!isa.available(), "{isa:?} ran nothing");
+            continue;
+        }
+        let (a, b) = (batch.output(), &other);
+        assert_eq!(a.status[..n], b.status[..n], "{isa:?}");
+        assert_eq!(a.reflected[..n], b.reflected[..n], "{isa:?}");
+        assert_eq!(a.ghost[..n], b.ghost[..n], "{isa:?}");
+        for (x, y) in [
+            (&a.pixel_x, &b.pixel_x),
+            (&a.pixel_y, &b.pixel_y),
+            (&a.sensor_x, &b.sensor_x),
+            (&a.sensor_y, &b.sensor_y),
+            (&a.lens_x, &b.lens_x),
+            (&a.lens_y, &b.lens_y),
+        ] {
+            for i in 0..n {
+                assert_eq!(
+                    x[i].to_bits(),
+                    y[i].to_bits(),
+                    "ray {i}: dispatched vs {isa:?}"
+                );
+            }
         }
     }
     let mut by_status = [0usize; 9];
@@ -427,20 +432,26 @@ fn backward_chain_matches_the_one_sample_path_bit_for_bit() {
                 }
                 (samples.stop_x[j], samples.stop_y[j]) = (q.x, q.y);
             }
-            // The dispatched kernel and the portable one: the same bits.
-            let (mut a, mut b) = (WorldRays::default(), WorldRays::default());
+            // The dispatched kernel and every copy this CPU runs: the same bits.
+            let mut a = WorldRays::default();
             chain.backward(&samples, &mut a);
-            chain.backward_portable(&samples, &mut b);
-            assert_eq!(a.status, b.status);
-            for (x, y) in [
-                (a.ox, b.ox),
-                (a.oy, b.oy),
-                (a.oz, b.oz),
-                (a.dx, b.dx),
-                (a.dy, b.dy),
-                (a.dz, b.dz),
-            ] {
-                assert_eq!(x.map(f64::to_bits), y.map(f64::to_bits), "rig {k}");
+            for isa in KernelIsa::ALL {
+                let mut b = WorldRays::default();
+                if !chain.backward_in(isa, &samples, &mut b) {
+                    assert!(!isa.available(), "{isa:?} ran nothing");
+                    continue;
+                }
+                assert_eq!(a.status, b.status, "rig {k}, {isa:?}");
+                for (x, y) in [
+                    (a.ox, b.ox),
+                    (a.oy, b.oy),
+                    (a.oz, b.oz),
+                    (a.dx, b.dx),
+                    (a.dy, b.dy),
+                    (a.dz, b.dz),
+                ] {
+                    assert_eq!(x.map(f64::to_bits), y.map(f64::to_bits), "rig {k}, {isa:?}");
+                }
             }
             for &s in &a.status {
                 by_status[s as usize] += 1;
