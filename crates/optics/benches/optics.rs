@@ -7,7 +7,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use katoptra_optics::mirror::{
     Cone, MeshCastScratch, MeshMirror, MeshNormals, PlaneMirror, Quadric, QuadricKind,
 };
-use katoptra_optics::packet::{ChainOutput, ConeChain, RaySlices};
+use katoptra_optics::packet::{ChainOutput, ConeChain, KernelIsa, RaySlices};
 use katoptra_optics::sampling::concentric_disk;
 use katoptra_optics::{
     ApertureStop, Camera, Mirror, MirrorGeometry, MirrorShape, Ray, Rig, Sensor, ThinLens, Vec2,
@@ -277,20 +277,22 @@ fn chain(c: &mut Criterion) {
         dy: &soa[4],
         dz: &soa[5],
     };
-    // The copy `forward` dispatches to on this CPU (AVX2 and FMA where present), and the
-    // portable one (the baseline target's SSE2).
+    // The copy `forward` dispatches to on this CPU (the most demanding it runs), and each
+    // copy by name that the CPU runs (`cone_packet_portable`: the baseline target's SSE2).
     group.bench_function("cone_packet", |b| {
         b.iter(|| {
             chain.forward(soa_rays, &mut out);
             black_box(out.status[N - 1])
         })
     });
-    group.bench_function("cone_packet_portable", |b| {
-        b.iter(|| {
-            chain.forward_portable(soa_rays, &mut out);
-            black_box(out.status[N - 1])
-        })
-    });
+    for isa in KernelIsa::ALL.into_iter().filter(|k| k.available()) {
+        group.bench_function(format!("cone_packet_{}", isa.name()), |b| {
+            b.iter(|| {
+                chain.forward_in(isa, soa_rays, &mut out);
+                black_box(out.status[N - 1])
+            })
+        });
+    }
     group.bench_function("cone_one_ray_intersect_and_accept", |b| {
         b.iter(|| {
             let mut landed = 0usize;

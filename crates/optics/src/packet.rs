@@ -881,7 +881,7 @@ impl ConeChain {
         (status, ray)
     }
 
-    /// The loop of both copies, over packets, computing with `isa`.
+    /// The loop of every copy, over packets, computing with `isa`.
     #[inline(always)]
     fn forward_with<I: Isa>(&self, isa: I, rays: RaySlices<'_>, out: &mut ChainOutput) {
         let n = rays.len();
@@ -966,7 +966,7 @@ mod tests {
     use super::*;
 
     /// Every mask's bytes in `MASK_BYTES` are its bits, lane by lane, as a mask of that
-    /// packet's lanes gives them (`to_bitmask`), in both copies.
+    /// packet's lanes gives them (`to_bitmask`), in every copy the CPU runs.
     #[test]
     fn mask_bytes_spread_each_lane_bit_to_its_byte() {
         for (m, spread) in MASK_BYTES.iter().enumerate() {
@@ -982,6 +982,10 @@ mod tests {
             #[cfg(target_arch = "x86_64")]
             if let Some(avx2) = Avx2::detect() {
                 assert_eq!(Pair::new_in(avx2, lanes).to_bitmask() as usize, m);
+            }
+            #[cfg(target_arch = "x86_64")]
+            if let Some(avx512) = Avx512::detect() {
+                assert_eq!(Pair::new_in(avx512, lanes).to_bitmask() as usize, m);
             }
             for (l, &b) in bytes.iter().enumerate() {
                 assert_eq!(
