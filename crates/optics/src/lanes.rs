@@ -8,11 +8,14 @@
 //!   `vblendvpd`, ...). Left to LLVM's vectoriser, the same loops in the AVX2 copy of the
 //!   kernel came out partly as lane extractions, scalar operations and a branch per lane
 //!   (docs/performance.md, "Changes measured"). Only [`Avx2::detect`] makes the token, so
-//!   a value that executes AVX instructions exists only on a CPU that has them.
+//!   a value that executes AVX instructions exists only on a CPU that has them;
+//! - [`Avx512`]: a [`Pair`]'s 8 lanes as one 512-bit vector (`vaddpd zmm`, `vcmppd` into a
+//!   mask register, ...), 4 lanes as [`Avx2`]; made only by [`Avx512::detect`].
 //!
 //! Every operation is the correctly rounded IEEE one of its scalar counterpart, lane by
 //! lane, whatever the token, so a lane gets the bits the one-ray code gets
-//! (`tests::avx2_operations_give_the_portable_bits`).
+//! (`tests::avx2_operations_give_the_portable_bits`,
+//! `tests::avx512_pair_operations_give_the_portable_bits`).
 //!
 //! Masks are lanes whose bits are all ones (true) or all zeros (false), as the comparison
 //! instructions produce them; `&`, `|`, `!` work on the bits, and selects go by the sign bit.
