@@ -309,8 +309,8 @@ pub enum KernelIsa {
     Avx512,
 }
 
-/// `KernelIsa as u8 + 1` of [`limit_kernel_isa`]'s ceiling; 0 is none.
-static KERNEL_ISA_CEILING: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+/// `KernelIsa as u8 + 1` of [`KernelIsa::current`], once resolved; 0 before.
+static KERNEL_ISA_CURRENT: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
 
 impl KernelIsa {
     pub const ALL: [KernelIsa; 3] = [KernelIsa::Portable, KernelIsa::Avx2, KernelIsa::Avx512];
@@ -347,13 +347,21 @@ impl KernelIsa {
     }
 
     /// The copy [`ConeChain::forward`] and [`ConeChain::backward`] run: [`Self::best`], or
-    /// the ceiling of [`limit_kernel_isa`] if that is lower.
+    /// the ceiling of [`limit_kernel_isa`] if that is lower. Resolved once a process (a
+    /// render calls the backward chain every 16 samples).
     pub fn current() -> Self {
-        let best = Self::best();
-        match KERNEL_ISA_CEILING.load(std::sync::atomic::Ordering::Relaxed) {
-            0 => best,
-            c => best.min(Self::ALL[usize::from(c - 1)]),
+        match KERNEL_ISA_CURRENT.load(std::sync::atomic::Ordering::Relaxed) {
+            0 => {
+                let best = Self::best();
+                best.store_current();
+                best
+            }
+            c => Self::ALL[usize::from(c - 1)],
         }
+    }
+
+    fn store_current(self) {
+        KERNEL_ISA_CURRENT.store(self as u8 + 1, std::sync::atomic::Ordering::Relaxed);
     }
 
     /// What the copy computes with, for reports.
@@ -376,7 +384,7 @@ impl KernelIsa {
 /// copies' speed: `katoptra bench --isa`). The results do not change: every copy gives the
 /// same bits.
 pub fn limit_kernel_isa(ceiling: KernelIsa) {
-    KERNEL_ISA_CEILING.store(ceiling as u8 + 1, std::sync::atomic::Ordering::Relaxed);
+    KernelIsa::best().min(ceiling).store_current();
 }
 
 /// Which copy of the kernel [`ConeChain::forward`] runs ([`KernelIsa::current`]).
@@ -673,14 +681,9 @@ impl ConeChain {
         self.run(Job::Forward(rays, out));
     }
 
-    /// [`Self::forward`] compiled for the target the crate is compiled for, whatever the CPU
-    /// (public so that tests can compare it with the copy `forward` dispatches to).
-    pub fn forward_portable(&self, rays: RaySlices<'_>, out: &mut ChainOutput) {
-        self.forward_with(Portable, rays, out);
-    }
-
-    /// [`Self::forward`] with the copy `isa`, or `false` (and nothing written) if this CPU
-    /// lacks its instructions (public so that tests can compare the copies).
+    /// [`Self::forward`] with the copy `isa` (`KernelIsa::Portable`: compiled for the crate's
+    /// target, whatever the CPU), or `false` (and nothing written) if this CPU lacks its
+    /// instructions (public so that tests and benchmarks can compare the copies).
     pub fn forward_in(&self, isa: KernelIsa, rays: RaySlices<'_>, out: &mut ChainOutput) -> bool {
         self.run_in(isa, Job::Forward(rays, out))
     }
@@ -694,11 +697,6 @@ impl ConeChain {
     /// sample by sample through `katoptra_trace::render`). Dispatched like [`Self::forward`].
     pub fn backward(&self, samples: &PupilSamples, out: &mut WorldRays) {
         self.run(Job::Backward(samples, out));
-    }
-
-    /// [`Self::backward`] compiled for the crate's target, whatever the CPU (for tests).
-    pub fn backward_portable(&self, samples: &PupilSamples, out: &mut WorldRays) {
-        self.backward_with(Portable, samples, out);
     }
 
     /// [`Self::backward`] with the copy `isa`, or `false` (and nothing written) if this CPU
